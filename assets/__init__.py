@@ -1,0 +1,1 @@
+"""Bundled robot models (MJCF). Scenes attach them; see lightcrew.paths."""

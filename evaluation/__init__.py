@@ -1,0 +1,1 @@
+"""Scoring of flights and of light: photometry, renders, lighting and safety metrics."""

@@ -1,0 +1,1 @@
+"""Subcommands of the ``lightcrew`` command line, one module each."""

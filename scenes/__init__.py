@@ -1,0 +1,1 @@
+"""Bundled scenes and missions (MJCF + TOML). See docs/scene_convention.md."""
