@@ -16,4 +16,4 @@ __version__ = "0.1.0"
 # folder straight from the checkout (cwd on sys.path), let it find them there too.
 _checkout = Path(__file__).resolve().parent.parent
 if (_checkout / "pyproject.toml").is_file() and (_checkout / "sim" / "__init__.py").is_file():
-    __path__.append(str(_checkout))  # noqa: F821 - module __path__ of a package
+    __path__.append(str(_checkout))

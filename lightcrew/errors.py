@@ -1,4 +1,4 @@
-"""User-facing errors: each names the file, the field and the fix, and prints without a traceback."""
+"""User-facing errors: each names the file, the field and the fix; printed without a traceback."""
 
 from __future__ import annotations
 

@@ -28,7 +28,9 @@ DEFAULT_EXPONENT = 9.0
 intensity at 22.6° off axis."""
 
 
-def diffuse_from_candela(intensity_cd: float, full_scale_lux: float = DEFAULT_FULL_SCALE_LUX) -> float:
+def diffuse_from_candela(
+    intensity_cd: float, full_scale_lux: float = DEFAULT_FULL_SCALE_LUX
+) -> float:
     """MuJoCo ``light.diffuse`` (per channel) that renders ``intensity_cd`` candela, unitless."""
     if intensity_cd < 0 or full_scale_lux <= 0:
         raise ValueError("intensity_cd must be >= 0 and full_scale_lux > 0")

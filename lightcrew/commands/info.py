@@ -8,7 +8,9 @@ import platform
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("info", help="print versions, the GL backend and bundled missions")
+    parser = subparsers.add_parser(
+        "info", help="print versions, the GL backend and bundled missions"
+    )
     parser.set_defaults(handler=run)
 
 
@@ -18,7 +20,9 @@ def run(args: argparse.Namespace) -> int:
     from lightcrew import __version__
     from lightcrew.paths import scenes_dir
 
-    print(f"lightcrew {__version__}, mujoco {mujoco.__version__}, python {platform.python_version()}")
+    print(
+        f"lightcrew {__version__}, mujoco {mujoco.__version__}, python {platform.python_version()}"
+    )
     print(f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')}")
     for mission in sorted(scenes_dir().glob("*/missions/*.toml")):
         print(f"mission: {mission.relative_to(scenes_dir())}")
