@@ -1,0 +1,270 @@
+"""Checks of a parsed mission against its scene: hard errors and feasibility warnings.
+
+Errors (MissionError): an OoI the scene lacks, a waypoint outside the interior box, a start
+inside an obstacle, too many lights, a planned light dose above its conservation limit.
+Warnings (returned as strings): waypoints inside or within ``r_a_m`` of an obstacle, path legs
+through obstacles, jumps faster than the speed limits, light distances clipped to the
+segment's bounds, planned light positions inside obstacles or outside the interior. The MPC is
+meant to cope with every warning (the paper's expert path was infeasible on purpose).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import mujoco
+import numpy as np
+
+from lightcrew.controllers.formation import (
+    desired_light_position,
+    light_direction,
+    role_illuminance_lux,
+)
+from lightcrew.controllers.obstacle_map import ObstacleMap
+from lightcrew.controllers.params import MPCParams
+from lightcrew.errors import MissionError
+from lightcrew.sim.mission_schema import TableReader, suggestion
+from lightcrew.sim.mission_types import ExpertPath, Formation, Segment
+from lightcrew.sim.photometry import distance_for_illuminance
+from lightcrew.sim.scene import SceneInfo
+
+MAX_DRAWN_LIGHTS = 8
+"""MuJoCo's classic renderer draws at most this many lights."""
+
+LEG_SAMPLE_SPACING_M = 0.1
+"""Spacing of the samples that test a path leg against the obstacles, m."""
+
+
+def check_against_scene(
+    root: TableReader,
+    path: ExpertPath,
+    formation: Formation,
+    mpc: MPCParams,
+    scene: SceneInfo,
+    model: mujoco.MjModel,
+    hold_s: float = 0.0,
+) -> list[str]:
+    """Raise MissionError for an impossible mission; return feasibility warnings.
+
+    ``hold_s``: hover after the path, during which the last segment's OoI stays lit, s.
+    """
+    obstacle_map = ObstacleMap.from_model(model)
+    _check_oois(root, path.segments, scene)
+    _check_light_count(root, formation, model)
+    _check_inside_interior(root, path, scene)
+    warnings = _check_waypoint_clearance(root, path, mpc, obstacle_map)
+    warnings += _check_legs(path, obstacle_map)
+    warnings += _check_speeds(path, mpc)
+    warnings += _check_lights(path, formation, scene, obstacle_map, mpc.r_a_m)
+    _check_dose(root, path, formation, hold_s)
+    return warnings
+
+
+def _check_oois(root: TableReader, segments: tuple[Segment, ...], scene: SceneInfo) -> None:
+    known = [ooi.name for ooi in scene.oois]
+    for i, segment in enumerate(segments):
+        if segment.ooi not in known:
+            raise MissionError(
+                root.file,
+                f"segment[{i}].ooi",
+                f"scene {scene.name!r} has no object of interest {segment.ooi!r}"
+                + suggestion(segment.ooi, known),
+                f"use one of: {', '.join(known) or 'none (the scene has no ooi_* bodies)'}",
+            )
+
+
+def _check_light_count(root: TableReader, formation: Formation, model: mujoco.MjModel) -> None:
+    total = int(model.nlight) + len(formation.followers)
+    if total > MAX_DRAWN_LIGHTS:
+        raise MissionError(
+            root.file,
+            "formation.followers",
+            f"{len(formation.followers)} follower lights plus the scene's {model.nlight} make "
+            f"{total} lights; MuJoCo draws at most {MAX_DRAWN_LIGHTS}",
+            f"use at most {MAX_DRAWN_LIGHTS - int(model.nlight)} followers",
+        )
+
+
+def _check_inside_interior(root: TableReader, path: ExpertPath, scene: SceneInfo) -> None:
+    inside = scene.contains(path.positions_m)
+    for i in np.flatnonzero(~inside):
+        low, high = scene.interior_min_m.tolist(), scene.interior_max_m.tolist()
+        raise MissionError(
+            root.file,
+            f"path[{i}].position_m",
+            f"waypoint {path.positions_m[i].tolist()} m is outside the building "
+            f"(interior box {low} .. {high} m of scene {scene.name!r})",
+            "move the waypoint inside the interior box",
+        )
+
+
+def _nearest_obstacle(obstacle_map: ObstacleMap, point_m: np.ndarray) -> tuple[str, float]:
+    distances = obstacle_map.distances(point_m[None, :])[0]
+    k = int(np.argmin(distances))
+    return obstacle_map.obstacles[k].body, float(distances[k])
+
+
+def _check_waypoint_clearance(
+    root: TableReader, path: ExpertPath, mpc: MPCParams, obstacle_map: ObstacleMap
+) -> list[str]:
+    warnings = []
+    clearance = obstacle_map.signed_distance(path.positions_m)
+    for i, d in enumerate(clearance):
+        if d >= mpc.r_a_m:
+            continue
+        body, _ = _nearest_obstacle(obstacle_map, path.positions_m[i])
+        where = f"path[{i}] (t = {path.times_s[i]:g} s)"
+        if i == 0:
+            if d < 0:
+                raise MissionError(
+                    root.file,
+                    "path[0].position_m",
+                    f"the leader would start inside {body} ({-d:.2f} m deep)",
+                    "move the first waypoint (the leader's start) into free space",
+                )
+            warnings.append(
+                f"{where}: the leader starts {d:.2f} m from {body}, within r_a_m = {mpc.r_a_m} m"
+            )
+        elif d < 0:
+            warnings.append(
+                f"{where} is inside {body} ({-d:.2f} m deep): infeasible, the MPC must deviate"
+            )
+        else:
+            warnings.append(f"{where} is {d:.2f} m from {body}, within r_a_m = {mpc.r_a_m} m")
+    return warnings
+
+
+def _check_legs(path: ExpertPath, obstacle_map: ObstacleMap) -> list[str]:
+    """Legs between waypoints that cut through an obstacle (their ends may be free)."""
+    warnings = []
+    for i in range(len(path.times_s) - 1):
+        a, b = path.positions_m[i], path.positions_m[i + 1]
+        count = max(int(np.linalg.norm(b - a) / LEG_SAMPLE_SPACING_M), 1)
+        samples = a + np.linspace(0.0, 1.0, count + 1)[1:-1, None] * (b - a)
+        if len(samples) == 0:
+            continue
+        clearance = obstacle_map.signed_distance(samples)
+        if clearance.min() < 0:
+            body, _ = _nearest_obstacle(obstacle_map, samples[int(np.argmin(clearance))])
+            warnings.append(f"the leg path[{i}] -> path[{i + 1}] passes through {body}")
+    return warnings
+
+
+def _check_speeds(path: ExpertPath, mpc: MPCParams) -> list[str]:
+    warnings = []
+    steps = np.diff(path.positions_m, axis=0)
+    dt = np.diff(path.times_s)
+    horizontal = np.linalg.norm(steps[:, :2], axis=1) / dt
+    vertical = np.abs(steps[:, 2]) / dt
+    for i in np.flatnonzero((horizontal > mpc.v_max_m_s) | (vertical > mpc.w_max_m_s)):
+        warnings.append(
+            f"the leg path[{i}] -> path[{i + 1}] asks for {horizontal[i]:.2f} m/s horizontally and "
+            f"{vertical[i]:.2f} m/s vertically (limits {mpc.v_max_m_s} and {mpc.w_max_m_s} m/s): "
+            "a jump the leader will lag behind"
+        )
+    return warnings
+
+
+def _check_lights(
+    path: ExpertPath,
+    formation: Formation,
+    scene: SceneInfo,
+    obstacle_map: ObstacleMap,
+    r_a_m: float,
+) -> list[str]:
+    """Planned light distances and positions where the camera films each segment's OoI.
+
+    Checked at the camera positions the segment flies to (its inner waypoints and its end) that
+    see the OoI from its front (on the side the surface normal points to); a segment with no
+    such position films the back of its OoI.
+    """
+    warnings = []
+    for i, segment in enumerate(path.segments):
+        ooi = scene.ooi(segment.ooi)
+        # The camera positions this segment flies to: its inner waypoints and its end.
+        inner = path.times_s[(path.times_s > segment.t_start_s) & (path.times_s < segment.t_end_s)]
+        cameras = path.position_at(np.append(inner, segment.t_end_s))
+        cameras = cameras[(cameras - ooi.target_m) @ ooi.normal > 0]
+        if len(cameras) == 0:
+            warnings.append(
+                f"segment[{i}]: no waypoint of this segment is in front of {segment.ooi!r} "
+                "(the side its surface normal points to): the camera films its back"
+            )
+            continue
+        for role in formation.followers:
+            lux = role_illuminance_lux(role, segment.target_lux, segment.key_fill_ratio)
+            directions = light_direction(
+                cameras, ooi.target_m, role, segment.technique, formation.geometry
+            )
+            incidence = directions @ ooi.normal
+            if np.any(incidence <= 0):
+                warnings.append(
+                    f"segment[{i}]: the planned {role} light is behind the surface of "
+                    f"{segment.ooi!r} and cannot light it"
+                )
+                continue
+            unclipped = np.array(
+                [distance_for_illuminance(formation.intensity_cd, lux, c) for c in incidence]
+            )
+            low, high = segment.light_distance_min_m, segment.light_distance_max_m
+            if unclipped.max() > high + 1e-9:
+                warnings.append(
+                    f"segment[{i}]: the {role} light needs up to {unclipped.max():.2f} m for "
+                    f"{lux:g} lux at {formation.intensity_cd:g} cd, beyond light_distance_max_m "
+                    f"= {high} m: it will be brighter"
+                )
+            if unclipped.min() < low - 1e-9:
+                warnings.append(
+                    f"segment[{i}]: the {role} light needs only {unclipped.min():.2f} m for "
+                    f"{lux:g} lux, nearer than light_distance_min_m = {low} m: it will be dimmer"
+                )
+            lights = desired_light_position(
+                cameras,
+                ooi.target_m,
+                role,
+                segment.technique,
+                np.clip(unclipped, low, high),
+                formation.geometry,
+            )
+            clearance = obstacle_map.signed_distance(lights)
+            outside = ~scene.contains(lights)
+            if np.any(outside):
+                warnings.append(
+                    f"segment[{i}]: the planned {role} light position is outside the interior "
+                    f"at {int(np.sum(outside))} of {len(lights)} filming waypoints"
+                )
+            elif np.any(clearance < r_a_m):
+                worst = float(clearance.min())
+                body, _ = _nearest_obstacle(obstacle_map, lights[int(np.argmin(clearance))])
+                where = (
+                    f"inside {body} ({-worst:.2f} m deep)"
+                    if worst < 0
+                    else f"{worst:.2f} m from {body}, within r_a_m = {r_a_m} m"
+                )
+                warnings.append(
+                    f"segment[{i}]: the planned {role} light position is {where} at "
+                    f"{int(np.sum(clearance < r_a_m))} of {len(lights)} filming waypoints"
+                )
+    return warnings
+
+
+def _check_dose(root: TableReader, path: ExpertPath, formation: Formation, hold_s: float) -> None:
+    """Planned dose per OoI (nominal illuminance x time, all lights, hold included) vs its limit."""
+    dose_lux_h: dict[str, float] = defaultdict(float)
+    for k, segment in enumerate(path.segments):
+        lux = sum(
+            role_illuminance_lux(role, segment.target_lux, segment.key_fill_ratio)
+            for role in formation.followers
+        )
+        lit_s = segment.duration_s + (hold_s if k == len(path.segments) - 1 else 0.0)
+        dose_lux_h[segment.ooi] += lux * lit_s / 3600.0
+    for i, segment in enumerate(path.segments):
+        limit = segment.dose_limit_lux_h
+        if limit is not None and dose_lux_h[segment.ooi] > limit:
+            raise MissionError(
+                root.file,
+                f"segment[{i}].dose_limit_lux_h",
+                f"the planned light dose on {segment.ooi!r} is "
+                f"{dose_lux_h[segment.ooi]:.3g} lux·h, above its limit {limit:g} lux·h",
+                "lower target_lux, shorten the segments filming it, or raise the limit",
+            )
