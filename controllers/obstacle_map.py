@@ -435,8 +435,10 @@ def mesh_hull(model: mujoco.MjModel, mesh_id: int) -> tuple[np.ndarray, np.ndarr
 
 def _as_points(points_m: np.ndarray) -> np.ndarray:
     points = np.asarray(points_m, dtype=float)
-    if points.ndim == 1:
+    if points.ndim == 1 and points.size == 3:
         points = points.reshape(1, 3)
+    elif points.size == 0:
+        points = points.reshape(0, 3)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"points must have shape (M, 3), got {points.shape}")
     return points
