@@ -1,1 +1,1 @@
-"""Formation MPC of the paper (Saska et al., 2017): arc model, the four problems, formation geometry, solvers."""
+"""Formation MPC of the paper (Saska et al., 2017): arc model, problems, formation, solvers."""

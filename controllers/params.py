@@ -25,7 +25,8 @@ class MPCParams:
     beta3: float = 0.2  # ascent-speed smoothness
     gamma: float = 0.2  # followers' plans avoidance
     delta: float = 0.01  # static obstacles (k-weighted)
-    epsilon: float = 0.1  # stay on the OoI side (excess-distance reading, see controllers docs)
+    epsilon: float = 0.1  # stay on the OoI side (see controllers/problems.py and docs/mpc.md)
+    epsilon_excess_share: float = 0.0  # 0: literal ‖p_OoI − p_L‖², 1: excess-distance reading
     # Leader (camera) heading problem J_L,2.
     zeta: float = 0.1  # heading tracking
     eta: float = 1.0  # gimbal-rate smoothness
@@ -70,6 +71,8 @@ class MPCParams:
             problems.append("r_a_m must be smaller than r_s_m")
         if not self.d_a_m < self.d_s_m:
             problems.append("d_a_m must be smaller than d_s_m")
+        if not 0.0 <= self.epsilon_excess_share <= 1.0:
+            problems.append("epsilon_excess_share must be in [0, 1]")
         if not self.v_min_m_s < self.v_max_m_s:
             problems.append("v_min_m_s must be smaller than v_max_m_s")
         if problems:

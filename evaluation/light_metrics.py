@@ -141,3 +141,17 @@ def light_dose_lux_h(illuminance_lux: np.ndarray, dt_s: float) -> float:
     if dt_s <= 0:
         raise ValueError("dt_s must be > 0")
     return float(series.sum() * dt_s / 3600.0)
+
+
+def grid_means(values: np.ndarray, mask: np.ndarray, cell_px: int) -> np.ndarray:
+    """Means of ``values`` over the ``cell_px`` x ``cell_px`` cells lying wholly inside ``mask``
+    (a calculation grid for U0 that one dark pixel cannot dominate), (K,) in row-major order."""
+    values = np.asarray(values, dtype=float)
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != values.shape or cell_px < 1:
+        raise ValueError("mask must match values and cell_px must be >= 1")
+    h, w = (values.shape[0] // cell_px) * cell_px, (values.shape[1] // cell_px) * cell_px
+    shape = (h // cell_px, cell_px, w // cell_px, cell_px)
+    inside = mask[:h, :w].reshape(shape).all(axis=(1, 3))
+    sums = np.where(mask, values, 0.0)[:h, :w].reshape(shape).sum(axis=(1, 3))
+    return sums[inside] / cell_px**2

@@ -77,3 +77,27 @@ def test_pixels_of_counts_ids_and_dose_integrates() -> None:
     assert lm.light_dose_lux_h(np.full(3600, 100.0), dt_s=1.0) == pytest.approx(100.0)
     with pytest.raises(ValueError):
         lm.light_dose_lux_h(np.ones(3), dt_s=0.0)
+
+
+def test_grid_means_keep_only_whole_cells() -> None:
+    values = np.arange(36, dtype=float).reshape(6, 6)
+    mask = np.ones((6, 6), bool)
+    mask[0, 0] = False  # spoils the top-left 3x3 cell
+    means = lm.grid_means(values, mask, 3)
+    assert means == pytest.approx(
+        [values[:3, 3:].mean(), values[3:, :3].mean(), values[3:, 3:].mean()]
+    )
+    assert lm.grid_means(values, np.zeros((6, 6), bool), 2).size == 0
+    with pytest.raises(ValueError):
+        lm.grid_means(values, mask[:5], 3)
+
+
+def test_u0_on_a_grid_ignores_a_single_dark_pixel() -> None:
+    lux = np.full((16, 16), 100.0)
+    lux[5, 5] = 0.0
+    mask = np.ones((16, 16), bool)
+    assert lm.uniformity_u0(lux, mask) == 0.0
+    cells = lm.grid_means(lux, mask, 8)
+    assert lm.uniformity_u0(cells, np.ones(cells.shape, bool)) == pytest.approx(
+        (100.0 * 63 / 64) / np.mean([100.0 * 63 / 64, 100.0, 100.0, 100.0])
+    )

@@ -1,0 +1,219 @@
+"""Speed and optimality of the formation MPC in a receding-horizon loop through a cluttered church.
+
+    python benchmarks/mpc_speed.py --json FILE [--steps 300] [--warm-cache]
+
+Flies the bundled Saint Nicholas tour (27 convex obstacles from ``ObstacleMap.from_model``,
+walls included) with the MPC's own arc model as the plant, for 1 leader + 2 followers and for
+1 + 6, with each backend. Every solve of the fast backend is checked against the converged
+IPOPT optimum of the same problem (same parameters; IPOPT warm-started both from the same warm
+start and from the fast solution, the lower cost counts).
+
+Per configuration and backend it reports ``step_ms_*`` (solver time of all problems of all UAVs
+in one control step), ``glue_ms_median`` (the rest of the step's Python work), ``subopt_p95``
+(relative excess cost over the optimum, costs floored at 1e-3), ``violations`` (returned plans
+closer than r_a to an obstacle, exact map distances, or to a teammate's plan, or within d_a of
+the camera's view pyramid) and solve statuses. Cold compile times are measured in a fresh cache
+folder unless ``--warm-cache``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lightcrew.controllers import codegen_cache
+from lightcrew.controllers.obstacle_map import ObstacleMap
+from lightcrew.controllers.plans import UAVState
+from lightcrew.controllers.reference import reference_from_mission
+from lightcrew.controllers.step import FormationMPC, advance_states
+from lightcrew.controllers.view_pyramid import half_angles_rad, signed_distance
+from lightcrew.paths import default_mission
+from lightcrew.sim.mission import load_mission_and_scene
+
+CONFIGURATIONS = {
+    "uavs_3": (("key", "fill"), (0.0, 0.0)),
+    "uavs_7": (("key", "fill", "back", "key", "fill", "back"), (0.0, 0.0, 0.0, 2.5, 2.5, 2.5)),
+}
+COST_FLOOR = 1e-3
+
+
+def _machine() -> str:
+    model = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def _start_states(mpc: FormationMPC, start: np.ndarray, obstacles: ObstacleMap) -> dict:
+    """Leader at the path start; followers on a ring around it, clear of obstacles and the view."""
+    states = {"leader": UAVState(start.copy(), 0.0, 0.0)}
+    half_h, half_v = half_angles_rad()
+    target = mpc.reference.ooi_targets(np.array([0.0]))[0]
+    yaw = math.atan2(target[1] - start[1], target[0] - start[0])
+    states["leader"] = UAVState(start.copy(), yaw, yaw)
+    placed = [start]
+    for name in mpc.followers:
+        for radius in (2.6, 3.4, 4.2, 5.0, 6.0):
+            angles = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+            candidates = start + radius * np.stack([np.cos(angles), np.sin(angles), 0 * angles], -1)
+            clear = obstacles.signed_distance(candidates) > mpc.params.r_s_m
+            spaced = np.min([np.linalg.norm(candidates - p, axis=1) for p in placed], 0) > 2.6
+            view = signed_distance(candidates, start, yaw, 0.0, half_h, half_v) > mpc.params.d_s_m
+            ok = np.flatnonzero(clear & spaced & view)
+            if ok.size:
+                chosen = candidates[ok[0]]
+                break
+        else:
+            raise RuntimeError(f"no free start position for {name}")
+        placed.append(chosen)
+        states[name] = UAVState(chosen, yaw, yaw)
+    return states
+
+
+def _violations(result, mpc: FormationMPC, obstacles: ObstacleMap) -> int:
+    p = mpc.params
+    half_h, half_v = half_angles_rad()
+    count = 0
+    plans = result.plans
+    leader = plans["leader"]
+    for name, plan in plans.items():
+        bad = obstacles.signed_distance(plan.positions_m).min() < p.r_a_m - 1e-6
+        for other, other_plan in plans.items():
+            if other != name:
+                gaps = np.linalg.norm(
+                    plan.positions_m[:, None] - other_plan.positions_m[None], axis=-1
+                )
+                bad |= gaps.min() < p.r_a_m - 1e-6
+        if name != "leader":
+            s = signed_distance(plan.positions_m, leader.positions_m, leader.gimbal_yaw_rad,
+                                leader.gimbal_pitch_rad, half_h, half_v)  # fmt: skip
+            bad |= s.min() < p.d_a_m - 1e-6
+        count += int(bad)
+    return count
+
+
+def _suboptimality(calls) -> list[tuple[str, float]]:
+    values = []
+    for solver, x0, p, lbx, ubx, outcome in calls:
+        if outcome.status == "fallback_shifted":
+            continue
+        costs = []
+        for start in (x0, outcome.x):
+            reference = solver.ipopt.solve(start, p, lbx, ubx)
+            if reference.success:
+                terms, _ = solver.functions.evaluate(reference.x, p)
+                costs.append(float(terms.sum()))
+        if costs:
+            optimum = min(costs)
+            excess = max(0.0, outcome.cost - optimum) / max(optimum, COST_FLOOR)
+            values.append((solver.problem.kind, excess))
+    return values
+
+
+def run(config: str, backend: str, steps: int, check_optimality: bool) -> dict:
+    mission, scene, model = load_mission_and_scene(default_mission())
+    obstacles = ObstacleMap.from_model(model)
+    reference = reference_from_mission(mission.path, scene)
+    roles, offsets = CONFIGURATIONS[config]
+    started = time.perf_counter()
+    compiles_before = len(codegen_cache.COMPILE_LOG)
+    mpc = FormationMPC(mission.mpc, obstacles, reference, roles, backend=backend,
+                       intensity_cd=mission.formation.intensity_cd,
+                       distance_offsets_m=offsets)  # fmt: skip
+    build_s = time.perf_counter() - started
+    compiles = codegen_cache.COMPILE_LOG[compiles_before:]
+    states = _start_states(mpc, mission.path.positions_m[0], obstacles)
+    mpc.reset(0.0, states)
+    mpc.solve_log = []
+    step_ms, glue_ms, subopt, violations = [], [], [], 0
+    statuses: dict[str, int] = {}
+    relaxed = 0
+    try:
+        for k in range(steps):
+            mpc.solve_log.clear()
+            result = mpc.step(k * mpc.params.control_period_s, states)
+            calls = list(mpc.solve_log)
+            step_ms.append(result.solver_time_ms)
+            glue_ms.append(result.glue_time_ms)
+            violations += _violations(result, mpc, obstacles)
+            for solve in result.solves:
+                statuses[solve.status] = statuses.get(solve.status, 0) + 1
+                relaxed += solve.relaxed_m > 0
+            if check_optimality:
+                subopt += _suboptimality(calls)
+            states = advance_states(result.plans, mpc.params.applied_steps)
+    finally:
+        mpc.solve_log = None
+    step = np.asarray(step_ms)
+    report = {
+        "step_ms_median": float(np.median(step)),
+        "step_ms_p95": float(np.percentile(step, 95)),
+        "glue_ms_median": float(np.median(glue_ms)),
+        "step_plus_glue_ms_median": float(np.median(step + np.asarray(glue_ms))),
+        "violations": violations,
+        "statuses": statuses,
+        "relaxed_solves": int(relaxed),
+        "solver_exceptions": mpc.counters.exceptions,
+        "steps": steps,
+        "build_s": build_s,
+        "cold_compile_s": max((c.compile_s for c in compiles), default=0.0),
+        "compiled": [
+            {
+                "name": c.name,
+                "compile_s": c.compile_s,
+                "cached": c.cached,
+                "code_kB": c.code_bytes // 1000,
+            }
+            for c in compiles
+        ],
+    }
+    if subopt:
+        values = np.array([v for _, v in subopt])
+        report["subopt_p95"] = float(np.percentile(values, 95))
+        report["subopt_max"] = float(values.max())
+        report["subopt_mean"] = float(values.mean())
+        for kind in sorted({k for k, _ in subopt}):
+            of_kind = np.array([v for k, v in subopt if k == kind])
+            report[f"subopt_p95_{kind}"] = float(np.percentile(of_kind, 95))
+    return report
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--json", type=Path, required=True, help="where to write the results")
+    parser.add_argument("--steps", type=int, default=300, help="control steps per run")
+    parser.add_argument("--warm-cache", action="store_true", help="reuse compiled problems")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as cold_cache:
+        if not args.warm_cache:
+            os.environ["LIGHTCREW_CACHE_DIR"] = cold_cache
+        results: dict = {"machine": _machine()}
+        for config in CONFIGURATIONS:
+            results[config] = {}
+            for backend in ("fast", "ipopt"):
+                print(f"{config} {backend}: {args.steps} steps ...", flush=True)
+                results[config][backend] = run(config, backend, args.steps, backend == "fast")
+                print(json.dumps(results[config][backend], indent=1), flush=True)
+            fast, ipopt = results[config]["fast"], results[config]["ipopt"]
+            results[config]["ipopt_over_fast_step_ms_median"] = (
+                ipopt["step_ms_median"] / fast["step_ms_median"]
+            )
+    args.json.write_text(json.dumps(results, indent=2))
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,230 @@
+"""Formation geometry of the film crew (``../shared/method.md`` §5): where each light should be.
+
+Pure NumPy, vectorised over leading axes. World frame ENU, z up, metres and radians.
+
+Angle convention. With ``c`` the camera position, ``o`` the OoI target point and ``a`` the
+horizontal unit vector from ``c`` towards ``o``, a light with role angle ``χ`` is placed at
+
+    p = o − d · R_z(χ) · a        (at the OoI target height, plus an optional offset)
+
+so ``χ = 0`` would put it on the camera axis between camera and OoI. A **positive** ``χ``
+rotates counter-clockwise seen from above and puts the light on the camera's **right** (seen
+from the camera looking at the OoI); a negative ``χ`` on its left. The paper's fill light was
+the follower on the right: fill = +45°, key = −45°.
+
+Roles per technique:
+
+* ``three_point``: ``key`` −45°, ``fill`` +45°, ``back`` behind and above the OoI (rim light:
+  bearing 180°, i.e. beyond the OoI from the camera, raised by ``back_elevation_deg``).
+* ``side_light`` (raking light): ``key`` and ``side`` −90° (left), ``fill`` +90° (right), ``back``
+  as in three-point lighting; the side lights sit
+  beside the OoI close to the scanned plane, so their rays graze the surface.
+
+Light distance follows from the requested illuminance of a point source,
+``d = sqrt(I · cos(incidence) / E)`` (:func:`lightcrew.sim.photometry.distance_for_illuminance`,
+the renderer's inverse-square model), clipped to the mission's ``[min, max]``. The fill light
+gets ``E / key_fill_ratio``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lightcrew.sim.photometry import distance_for_illuminance
+
+TECHNIQUES = ("three_point", "side_light")
+ROLES = ("key", "fill", "back", "side")
+
+_ROLE_ANGLE_DEG = {
+    "three_point": {"key": -45.0, "fill": 45.0, "back": 180.0},
+    "side_light": {"key": -90.0, "side": -90.0, "fill": 90.0, "back": 180.0},
+}
+
+
+@dataclass(frozen=True)
+class FormationGeometry:
+    """Tunable geometry of the lighting formation (defaults: the paper's angles)."""
+
+    three_point_angle_deg: float = 45.0  # |χ| of key and fill in three-point lighting
+    side_angle_deg: float = 90.0  # |χ| of side lights (raking light)
+    back_elevation_deg: float = 60.0  # back light: elevation above the OoI target, seen from it
+    light_height_offset_m: float = 0.0  # key/fill/side height above the OoI target height, m
+
+
+def role_angle_rad(role: str, technique: str, geometry: FormationGeometry | None = None) -> float:
+    """Role angle χ of a light (positive = camera's right), rad.
+
+    Raises ValueError for an unknown technique or a role the technique does not use.
+    """
+    geometry = geometry or FormationGeometry()
+    if technique not in _ROLE_ANGLE_DEG:
+        raise ValueError(f"unknown technique {technique!r}: use one of {TECHNIQUES}")
+    table = _ROLE_ANGLE_DEG[technique]
+    if role not in table:
+        raise ValueError(f"role {role!r} is not used by {technique!r}: use one of {tuple(table)}")
+    nominal = table[role]
+    if role == "back":
+        return math.pi
+    scale = (
+        geometry.three_point_angle_deg if technique == "three_point" else geometry.side_angle_deg
+    )
+    return math.copysign(math.radians(scale), nominal)
+
+
+def horizontal_unit(vector_m: np.ndarray) -> np.ndarray:
+    """Horizontal (x, y, 0) unit vector of ``vector_m`` (..., 3); +x where it is vertical."""
+    v = np.asarray(vector_m, dtype=float)
+    h = np.concatenate([v[..., :2], np.zeros((*v.shape[:-1], 1))], axis=-1)
+    norm = np.linalg.norm(h, axis=-1, keepdims=True)
+    fallback = np.zeros_like(h)
+    fallback[..., 0] = 1.0
+    return np.where(norm > 1e-9, h / np.maximum(norm, 1e-12), fallback)
+
+
+def light_direction(
+    camera_m: np.ndarray,
+    ooi_target_m: np.ndarray,
+    role: str,
+    technique: str,
+    geometry: FormationGeometry | None = None,
+) -> np.ndarray:
+    """Unit vector from the OoI target towards the desired light position, (..., 3), world.
+
+    Ignores ``light_height_offset_m`` (which depends on the distance); see
+    :func:`desired_light_position`.
+    """
+    geometry = geometry or FormationGeometry()
+    chi = role_angle_rad(role, technique, geometry)
+    a = horizontal_unit(np.asarray(ooi_target_m, float) - np.asarray(camera_m, float))
+    c, s = math.cos(chi), math.sin(chi)
+    rotated = np.stack([c * a[..., 0] - s * a[..., 1], s * a[..., 0] + c * a[..., 1]], axis=-1)
+    horizontal = -rotated
+    if role == "back":
+        el = math.radians(geometry.back_elevation_deg)
+        return np.concatenate(
+            [math.cos(el) * horizontal, np.full((*horizontal.shape[:-1], 1), math.sin(el))],
+            axis=-1,
+        )
+    return np.concatenate([horizontal, np.zeros((*horizontal.shape[:-1], 1))], axis=-1)
+
+
+def desired_light_position(
+    camera_m: np.ndarray,
+    ooi_target_m: np.ndarray,
+    role: str,
+    technique: str,
+    distance_m: float | np.ndarray,
+    geometry: FormationGeometry | None = None,
+) -> np.ndarray:
+    """Desired position of a light, ``o − d·R_z(χ)·a`` (plus height offset), (..., 3), world, m.
+
+    ``camera_m`` and ``ooi_target_m`` broadcast over leading axes (e.g. the horizon's N points);
+    ``distance_m`` is the light-to-target distance (scalar or broadcastable to the leading axes).
+    """
+    geometry = geometry or FormationGeometry()
+    target = np.asarray(ooi_target_m, dtype=float)
+    direction = light_direction(camera_m, target, role, technique, geometry)
+    d = np.asarray(distance_m, dtype=float)[..., None]
+    position = target + d * direction
+    if role != "back" and geometry.light_height_offset_m != 0.0:
+        position = position + np.array([0.0, 0.0, geometry.light_height_offset_m])
+    return position
+
+
+def light_distance_m(
+    intensity_cd: float,
+    target_lux: float,
+    min_m: float,
+    max_m: float,
+    incidence_cos: float = 1.0,
+) -> float:
+    """Light-to-target distance giving ``target_lux``, clipped to ``[min_m, max_m]``, m.
+
+    ``incidence_cos`` is the cosine between the surface normal and the direction to the light;
+    grazing (side) light has a small cosine and therefore sits close, at ``min_m`` if needed.
+    """
+    if not 0 < min_m <= max_m:
+        raise ValueError("need 0 < min_m <= max_m")
+    d = distance_for_illuminance(intensity_cd, target_lux, max(incidence_cos, 0.0))
+    return float(np.clip(d, min_m, max_m))
+
+
+def role_illuminance_lux(role: str, target_lux: float, key_fill_ratio: float = 2.0) -> float:
+    """Illuminance a role should deliver: the fill gets ``target_lux / key_fill_ratio``, lux."""
+    if key_fill_ratio <= 0:
+        raise ValueError("key_fill_ratio must be > 0")
+    return target_lux / key_fill_ratio if role == "fill" else target_lux
+
+
+def role_light_distance_m(
+    camera_m: np.ndarray,
+    ooi_target_m: np.ndarray,
+    ooi_normal: np.ndarray,
+    role: str,
+    technique: str,
+    intensity_cd: float,
+    target_lux: float,
+    min_m: float,
+    max_m: float,
+    key_fill_ratio: float = 2.0,
+    geometry: FormationGeometry | None = None,
+) -> float:
+    """Distance for one light role from the requested illuminance at its incidence angle, m."""
+    direction = light_direction(camera_m, ooi_target_m, role, technique, geometry)
+    normal = np.asarray(ooi_normal, dtype=float)
+    incidence_cos = float(np.dot(direction, normal / np.linalg.norm(normal)))
+    lux = role_illuminance_lux(role, target_lux, key_fill_ratio)
+    return light_distance_m(intensity_cd, lux, min_m, max_m, incidence_cos)
+
+
+def gimbal_angles_to_target(
+    position_m: np.ndarray, target_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gimbal yaw (world heading, from +x towards +y) and pitch (positive up) aiming at a target.
+
+    Vectorised over leading axes, rad. Pitch is the elevation of the line of sight.
+    """
+    d = np.asarray(target_m, dtype=float) - np.asarray(position_m, dtype=float)
+    yaw = np.arctan2(d[..., 1], d[..., 0])
+    pitch = np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1]))
+    return yaw, pitch
+
+
+def bearing_rad(position_m: np.ndarray, target_m: np.ndarray) -> np.ndarray:
+    """Horizontal bearing from ``position_m`` to ``target_m`` (world yaw), rad, (...)."""
+    return gimbal_angles_to_target(position_m, target_m)[0]
+
+
+def desired_light_positions_along(
+    camera_m: np.ndarray,
+    ooi_target_m: np.ndarray,
+    ooi_normal: np.ndarray,
+    role_angle: np.ndarray,
+    elevation_rad: np.ndarray,
+    role_lux: np.ndarray,
+    distance_min_m: np.ndarray,
+    distance_max_m: np.ndarray,
+    intensity_cd: float,
+    height_offset_m: float = 0.0,
+) -> np.ndarray:
+    """:func:`desired_light_position` for N points at once, each with its own segment data.
+
+    All arrays are per point, (N, 3) or (N,): role angle χ and elevation (rad), the role's
+    illuminance (lux) and distance bounds (m). The distance follows from the illuminance at the
+    light's incidence on the OoI surface. Returns (N, 3) world positions, m.
+    """
+    a = horizontal_unit(np.asarray(ooi_target_m) - np.asarray(camera_m))
+    c, s = np.cos(role_angle), np.sin(role_angle)
+    horizontal = -np.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1]], axis=-1)
+    direction = np.concatenate(
+        [np.cos(elevation_rad)[:, None] * horizontal, np.sin(elevation_rad)[:, None]], axis=-1
+    )
+    normal = np.asarray(ooi_normal, dtype=float)
+    incidence = np.maximum(np.sum(direction * normal, axis=-1), 0.0)
+    distance = np.clip(np.sqrt(intensity_cd * incidence / role_lux), distance_min_m, distance_max_m)
+    position = np.asarray(ooi_target_m) + distance[:, None] * direction
+    position[:, 2] += np.where(elevation_rad == 0.0, height_offset_m, 0.0)
+    return position

@@ -1,0 +1,467 @@
+"""One control step of the formation MPC (``../shared/method.md`` §6).
+
+Order of solves every n·Δt:
+
+1. the leader solves J_L,1 against the followers' latest plans → Ω*_L,1;
+2. it aims the camera at the OoI of each point of Ω*_L,1 and solves J_L,2 → Ω*_L,2;
+3. both plans are shared with the followers (in-process here);
+4. follower j (in order) builds its desired positions (§5) and the view pyramid from the
+   leader's new plans and solves J_j,1 against the leader's new plan and the other followers'
+   latest plans (the ones already solved in this step are the new ones);
+5. it solves J_j,2 (light heading);
+6. the first n inputs are applied by the caller; all plans are shifted to warm-start the
+   next step.
+
+The glue is vectorised: parameter vectors are preallocated per problem with the constant
+blocks (weights, radii, FOV) written once; each step writes only the changing slices.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from lightcrew.controllers.backends import (
+    CONSTRAINT_TOLERANCE,
+    STATUS_RANK,
+    CheckedSolver,
+    SolveCounters,
+    build_problems,
+)
+from lightcrew.controllers.formation import (
+    FormationGeometry,
+    desired_light_positions_along,
+    role_angle_rad,
+    role_illuminance_lux,
+)
+from lightcrew.controllers.mpc_obstacles import obstacle_slots_for
+from lightcrew.controllers.params import MPCParams
+from lightcrew.controllers.plans import Plan, SolveResult, StepResult, UAVState, hover_plan
+from lightcrew.controllers.problems import FAR_AWAY_M
+from lightcrew.controllers.reference import MissionReference
+from lightcrew.controllers.view_pyramid import half_angles_rad
+from lightcrew.sim.photometry import DEFAULT_INTENSITY_CD
+
+LEADER = "leader"
+REST_SPEED_M_S = 0.05
+"""A warm start slower than this everywhere is "at rest": a second, seeded solve is tried."""
+REST_SEED_SPEED_M_S = 0.8
+REST_SEED_MIN_DISTANCE_M = 0.5
+SEED_RETRY_STEPS = 3
+"""The seeded solve is tried only when the goal (end of the horizon's target) is this far."""
+RELAX_MARGIN_M = 0.05
+MIN_RELAXED_RADIUS_M = 0.1
+LEADER_WEIGHTS = (
+    "alpha",
+    "beta1",
+    "beta2",
+    "beta3",
+    "gamma",
+    "delta",
+    "epsilon",
+    "epsilon_excess_share",
+)
+FOLLOWER_WEIGHTS = ("vartheta", "iota1", "iota2", "iota3", "kappa", "lam", "mu")
+
+
+def _follower_names(count: int) -> tuple[str, ...]:
+    return tuple(f"follower_{j + 1}" for j in range(count))
+
+
+class _Solver:
+    """A checked solver with its preallocated parameter vector and input bounds."""
+
+    def __init__(self, checked: CheckedSolver, constants: Mapping[str, float], bounds) -> None:
+        self.checked = checked
+        self.layout = checked.problem.layout
+        self.p = np.zeros(self.layout.size)
+        for name, value in constants.items():
+            self.layout.pack(self.p, name, value)
+        self.lbx, self.ubx = bounds
+        self.slices = {name: self.layout.slice(name) for name in self.layout.shapes}
+
+        names = np.array(checked.problem.constraint_names)
+        self._distance_rows = np.flatnonzero((names == "obstacles") | (names == "team"))
+        self._view_rows = np.flatnonzero(names == "view")
+        self._saved: dict[str, np.ndarray] = {}
+
+    def set(self, name: str, value) -> None:
+        self.p[self.slices[name]] = np.ravel(value)
+
+    def relax_for(self, x0: np.ndarray, params: MPCParams) -> float:
+        """Lower r_a / d_a for a retry just enough that the warm start is feasible, m.
+
+        Used only after a solve ended in ``fallback_shifted``. A teammate that moved, a drifting
+        plant or a pyramid that swung over a light can put
+        the warm start inside a hard constraint, which then has no feasible first step. The
+        radius is lowered to the warm start's clearance minus a margin (never below
+        :data:`MIN_RELAXED_RADIUS_M` for r_a); the barrier, still built on r_s / d_s, keeps
+        pushing outward, and the next steps return to the nominal radii. Returns the largest
+        relaxation applied (0 when the warm start was feasible).
+        """
+        if self._distance_rows.size == 0 and self._view_rows.size == 0:
+            return 0.0
+        _, g = self.checked.functions.evaluate(np.clip(x0, self.lbx, self.ubx), self.p)
+        relaxed = 0.0
+        for name, rows, nominal, floor in (
+            ("r_a", self._distance_rows, params.r_a_m, MIN_RELAXED_RADIUS_M),
+            ("d_a", self._view_rows, params.d_a_m, -np.inf),
+        ):
+            if rows.size == 0:
+                continue
+            clearance = float(g[rows].min())
+            if clearance < 0.0:
+                value = max(nominal + clearance - RELAX_MARGIN_M, floor)
+                self._saved[name] = self.p[self.slices[name]].copy()
+                self.set(name, value)
+                relaxed = max(relaxed, nominal - value)
+        return relaxed
+
+    def restore(self) -> None:
+        """Undo :meth:`relax_for`."""
+        for name, value in self._saved.items():
+            self.p[self.slices[name]] = value
+        self._saved.clear()
+
+
+class FormationMPC:
+    """The paper's formation MPC for one camera leader and ``len(follower_roles)`` lights.
+
+    ``obstacle_map`` gives ``casadi_distances``/``distances`` (an ``ObstacleMap``);
+    ``backend`` is ``"fast"`` (compiled Gauss-Newton SQP, default) or ``"ipopt"`` (converged).
+    UAV names: ``"leader"`` and ``"follower_1"``, ``"follower_2"``, … in role order.
+    """
+
+    def __init__(
+        self,
+        params: MPCParams,
+        obstacle_map,
+        reference: MissionReference,
+        follower_roles: Sequence[str] = ("key", "fill"),
+        *,
+        backend: str = "fast",
+        intensity_cd: float = DEFAULT_INTENSITY_CD,
+        fov_horizontal_deg: float = 90.0,
+        aspect: float = 4.0 / 3.0,
+        geometry: FormationGeometry | None = None,
+        fast_iterations: int = 4,
+        heading_iterations: int = 2,
+        team_slots: int | None = None,
+        distance_offsets_m: Sequence[float] | None = None,
+        obstacle_slots: int = 4,
+    ) -> None:
+        """``team_slots`` (default: all teammates) fixes the number of other-UAV plans each
+        position problem reserves; unused slots are padded far away. ``fast_iterations`` and
+        ``heading_iterations``: fixed SQP iterations of the fast backend for the position and
+        the (almost linear) heading problems. ``distance_offsets_m`` (one per follower, default 0)
+        is added to each light's distance, so two lights with the same role stand on the same
+        bearing at different distances. ``obstacle_slots``: how many of the nearest obstacles
+        each position problem sees (every plan is still checked against all of them)."""
+        self.params = params
+        self.reference = reference
+        self.roles = tuple(follower_roles)
+        offsets = np.zeros(len(self.roles)) if distance_offsets_m is None else distance_offsets_m
+        self.distance_offsets_m = np.asarray(offsets, dtype=float)
+        if self.distance_offsets_m.shape != (len(self.roles),):
+            raise ValueError("distance_offsets_m needs one value per follower")
+        self.followers = _follower_names(len(self.roles))
+        self.names = (LEADER, *self.followers)
+        self.intensity_cd = intensity_cd
+        self.geometry = geometry or FormationGeometry()
+        self.counters = SolveCounters()
+        n = params.horizon_steps
+        slots = team_slots if team_slots is not None else len(self.names) - 1
+        if slots < len(self.names) - 1:
+            raise ValueError("team_slots must be at least the number of teammates")
+        keys = [("leader_position", n, slots, obstacle_slots), ("heading", n, 0, 0)]
+        if self.followers:
+            keys.append(("follower_position", n, slots, obstacle_slots))
+        self.obstacles = obstacle_slots_for(obstacle_map)
+        self.obstacle_slots = obstacle_slots
+        built = build_problems(keys)
+        self.slots = slots
+
+        def checked(key):
+            problem, compiled = built[key]
+            heading = key[0] == "heading"
+            iterations = heading_iterations if heading else fast_iterations
+            # DAQP solves the small unconstrained-but-bounded heading QPs 3x faster; qpOASES
+            # is faster on the position QPs with their many inequalities.
+            qp_solver = "daqp" if heading else "qpoases"
+            return CheckedSolver(problem, compiled, backend, self.counters, iterations, qp_solver)
+
+        p = params
+        position_bounds = (
+            np.concatenate([np.full(n, p.v_min_m_s), np.full(n, -p.w_max_m_s),
+                            np.full(n, -p.curvature_max_1_m)]),
+            np.concatenate([np.full(n, p.v_max_m_s), np.full(n, p.w_max_m_s),
+                            np.full(n, p.curvature_max_1_m)]),
+        )  # fmt: skip
+        rate_bounds = (np.full(n, -p.gimbal_rate_max_rad_s), np.full(n, p.gimbal_rate_max_rad_s))
+        radii = {"r_s": p.r_s_m, "r_a": p.r_a_m, "step_s": p.step_s}
+        leader_weights = {k: getattr(p, k) for k in LEADER_WEIGHTS}
+        self._leader = _Solver(checked(keys[0]), {**leader_weights, **radii}, position_bounds)
+        heading_checked = checked(keys[1])
+        self._camera = _Solver(
+            heading_checked, {"track": p.zeta, "smooth": p.eta, "step_s": p.step_s}, rate_bounds
+        )
+        half_h, half_v = half_angles_rad(fov_horizontal_deg, aspect)
+        follower_weights = {k: getattr(p, k) for k in FOLLOWER_WEIGHTS}
+        view = {"d_s": p.d_s_m, "d_a": p.d_a_m, "half_h": half_h, "half_v": half_v}
+        self._followers: list[_Solver] = []
+        self._lights: list[_Solver] = []
+        if self.followers:
+            follower_checked = checked(keys[2])
+            for _ in self.followers:
+                self._followers.append(
+                    _Solver(follower_checked, {**follower_weights, **radii, **view},
+                            position_bounds)
+                )  # fmt: skip
+                self._lights.append(
+                    _Solver(heading_checked, {"track": p.nu, "smooth": p.xi, "step_s": p.step_s},
+                            rate_bounds)
+                )  # fmt: skip
+        self._segment_tables()
+        self.plans: dict[str, Plan] = {}
+        self._seed_wait: dict[str, int] = {}
+        self.solve_log: list | None = None
+        """Set to a list to collect ``(CheckedSolver, x0, p, lbx, ubx, kept outcome)`` per solve
+        (benchmarks re-solve them with IPOPT); None (default) records nothing."""
+
+    # -- formation tables (per segment × role), so per-step lookups are fancy indexing --------
+    def _segment_tables(self) -> None:
+        segments = self.reference.segments
+        roles = self.roles
+        self._seg_normal = np.array([s.ooi_normal for s in segments], dtype=float)
+        self._seg_min = np.array([s.light_distance_min_m for s in segments])
+        self._seg_max = np.array([s.light_distance_max_m for s in segments])
+        shape = (len(segments), max(len(roles), 1))
+        self._chi = np.zeros(shape)
+        self._elevation = np.zeros(shape)
+        self._lux = np.ones(shape)
+        for i, s in enumerate(segments):
+            for j, role in enumerate(roles):
+                self._chi[i, j] = role_angle_rad(role, s.technique, self.geometry)
+                if role == "back":
+                    self._elevation[i, j] = math.radians(self.geometry.back_elevation_deg)
+                self._lux[i, j] = role_illuminance_lux(role, s.target_lux, s.key_fill_ratio)
+
+    def desired_positions(self, follower_index: int, leader_plan: Plan) -> np.ndarray:
+        """p_j,d(k) (§5) for follower ``follower_index`` along the leader's plan, (N, 3) m."""
+        segment = self.reference.segment_indices(leader_plan.times_s)
+        return desired_light_positions_along(
+            leader_plan.positions_m,
+            self.reference.ooi_targets(leader_plan.times_s),
+            self._seg_normal[segment],
+            self._chi[segment, follower_index],
+            self._elevation[segment, follower_index],
+            self._lux[segment, follower_index],
+            self._seg_min[segment] + self.distance_offsets_m[follower_index],
+            self._seg_max[segment] + self.distance_offsets_m[follower_index],
+            self.intensity_cd,
+            self.geometry.light_height_offset_m,
+        )
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def reset(self, time_s: float, states: Mapping[str, UAVState]) -> None:
+        """Start every UAV with a hover plan at its current state."""
+        p = self.params
+        self._seed_wait.clear()
+        self.plans = {
+            name: hover_plan(name, time_s, states[name], p.horizon_steps, p.step_s)
+            for name in self.names
+        }
+
+    def _others(self, exclude: str) -> np.ndarray:
+        n = self.params.horizon_steps
+        others = np.full((self.slots, n, 3), FAR_AWAY_M)
+        rows = [self.plans[name].positions_m for name in self.names if name != exclude]
+        if rows:
+            others[: len(rows)] = np.asarray(rows)
+        return others
+
+    def _log(self, solver: _Solver, x0: np.ndarray, outcome) -> None:
+        if self.solve_log is not None:
+            entry = (solver.checked, x0.copy(), solver.p.copy(), solver.lbx, solver.ubx, outcome)
+            self.solve_log.append(entry)
+
+    def _rest_seeds(self, state: UAVState, goal_m: np.ndarray) -> list[np.ndarray]:
+        """Warm starts that turn at full curvature towards ``goal_m``, then fly straight.
+
+        At rest (v = 0) the arc model's positions do not depend on K, so a Gauss-Newton step
+        from a hover plan can never start a turn towards a goal beside or behind the UAV. For a
+        goal behind (> 90° off the heading) both turning directions are offered: the shorter
+        one may be blocked by an obstacle.
+        """
+        p = self.params
+        n = p.horizon_steps
+        delta = goal_m - state.position_m
+        bearing_error = math.remainder(math.atan2(delta[1], delta[0]) - state.heading_rad, math.tau)
+        speed = min(max(REST_SEED_SPEED_M_S, p.v_min_m_s), p.v_max_m_s)
+        turns = [bearing_error]
+        if abs(bearing_error) > math.pi / 2:
+            turns.append(bearing_error - math.copysign(math.tau, bearing_error))
+        seeds = []
+        for turn in turns:
+            curvature = np.zeros(n)
+            if p.curvature_max_1_m > 0 and speed > 0:
+                steps = math.ceil(abs(turn) / (p.curvature_max_1_m * speed * p.step_s))
+                curvature[: min(steps, n)] = math.copysign(p.curvature_max_1_m, turn)
+            seeds.append(np.concatenate([np.full(n, speed), np.zeros(n), curvature]))
+        return seeds
+
+    def _best_of_seeds(
+        self, solver: _Solver, name: str, x0: np.ndarray, state: UAVState, goal_m: np.ndarray
+    ):
+        """Solve from the warm start; if stuck at rest, also from seeds heading for the goal."""
+        checked = solver.checked
+        outcome = checked.solve(x0, solver.p, solver.lbx, solver.ubx, False)
+        n = self.params.horizon_steps
+        # Stuck at rest: the warm start and its solution both hover while the goal is away.
+        stuck = max(np.max(np.abs(x0[:n])), np.max(np.abs(outcome.x[:n]))) < REST_SPEED_M_S
+        far = np.linalg.norm(goal_m - state.position_m) > REST_SEED_MIN_DISTANCE_M
+        wait = self._seed_wait.get(name, 0)
+        if stuck and far and wait > 0:
+            self._seed_wait[name] = wait - 1
+        elif stuck and far:
+            candidates = [outcome]
+            for seed in self._rest_seeds(state, goal_m):
+                candidates.append(checked.solve(seed, solver.p, solver.lbx, solver.ubx, False))
+            best = min(candidates, key=lambda o: (STATUS_RANK[o.status], o.cost))
+            # Seeds that lose (truly stuck, e.g. a turn blocked by an obstacle) are retried
+            # only every few steps.
+            self._seed_wait[name] = SEED_RETRY_STEPS if best is outcome else 0
+            outcome = replace(
+                best,
+                solve_time_ms=sum(o.solve_time_ms for o in candidates),
+                iterations=sum(o.iterations for o in candidates),
+            )
+        return outcome
+
+    def _solve_position(
+        self, solver: _Solver, name: str, state: UAVState, time_s: float, goal_m: np.ndarray
+    ):
+        previous = self.plans[name]
+        warm = previous.shifted(self.params.applied_steps)
+        solver.set("pose0", state.pose)
+        solver.set("u_prev", warm.previous_input)
+        solver.set("others", self._others(name))
+        near = np.vstack([state.position_m[None], previous.positions_m])
+        slots, in_slots = self.obstacles.nearest(near, self.obstacle_slots)
+        solver.set("obstacles", slots)
+        checked = solver.checked
+        r_a_slice = solver.slices["r_a"]
+
+        def clear_of_all_obstacles(x: np.ndarray, rolled: np.ndarray) -> bool:
+            positions = rolled.reshape(-1, 3)
+            required = solver.p[r_a_slice][0] - CONSTRAINT_TOLERANCE
+            # Obstacles in the slots are guaranteed by g ≥ 0 (their rounded boxes are bounds).
+            return self.obstacles.exact_clearance(positions, required, in_slots) >= required
+
+        checked.validate = clear_of_all_obstacles
+        x0 = warm.inputs.T.ravel()
+        outcome = self._best_of_seeds(solver, name, x0, state, goal_m)
+        relaxed_m = 0.0
+        if outcome.status == "fallback_shifted":
+            relaxed_m = solver.relax_for(x0, self.params)
+            if relaxed_m > 0.0:
+                retry = self._best_of_seeds(solver, name, x0, state, goal_m)
+                outcome = replace(retry, solve_time_ms=retry.solve_time_ms + outcome.solve_time_ms)
+            solver.restore()
+        checked.record(outcome.status)
+        self._log(solver, x0, outcome)
+        outcome = replace(outcome, relaxed_m=relaxed_m)
+        n = self.params.horizon_steps
+        inputs = outcome.x.reshape(3, n).T
+        plan = Plan(
+            uav=name,
+            start_time_s=time_s,
+            step_s=self.params.step_s,
+            start_pose=state.pose,
+            start_gimbal_yaw_rad=float(state.gimbal_yaw_rad),
+            inputs=inputs,
+            gimbal_rates_rad_s=warm.gimbal_rates_rad_s,
+            previous_input=warm.previous_input,
+            previous_gimbal_rate=warm.previous_gimbal_rate,
+            gimbal_pitch_rad=warm.gimbal_pitch_rad,
+        )
+        return plan, outcome, warm
+
+    def _solve_heading(self, solver: _Solver, plan: Plan, warm: Plan, state: UAVState):
+        targets = self.reference.ooi_targets(plan.times_s)
+        delta = targets - plan.positions_m
+        desired = np.arctan2(delta[:, 1], delta[:, 0])
+        pitch = np.arctan2(delta[:, 2], np.hypot(delta[:, 0], delta[:, 1]))
+        solver.set("phi0", state.gimbal_yaw_rad)
+        solver.set("rate_prev", warm.previous_gimbal_rate)
+        solver.set("desired_heading", desired)
+        outcome = solver.checked.solve(warm.gimbal_rates_rad_s, solver.p, solver.lbx, solver.ubx)
+        self._log(solver, warm.gimbal_rates_rad_s, outcome)
+        return plan.with_gimbal(outcome.x, pitch), outcome
+
+    def step(self, time_s: float, states: Mapping[str, UAVState]) -> StepResult:
+        """Run one control step at ``time_s`` from the UAVs' current ``states``."""
+        started = time.perf_counter()
+        if not self.plans:
+            self.reset(time_s, states)
+        p = self.params
+        times = time_s + p.step_s * np.arange(1, p.horizon_steps + 1)
+        results: list[SolveResult] = []
+        leader_state = states[LEADER]
+        expert = self.reference.expert_positions(times)
+        self._leader.set("expert_path", expert)
+        self._leader.set("ooi_target", self.reference.ooi_targets(times))
+        plan, outcome, warm = self._solve_position(
+            self._leader, LEADER, leader_state, time_s, expert[-1]
+        )
+        results.append(_result(LEADER, "leader_position", outcome))
+        plan, outcome = self._solve_heading(self._camera, plan, warm, leader_state)
+        results.append(_result(LEADER, "camera_heading", outcome))
+        self.plans[LEADER] = plan
+        for j, name in enumerate(self.followers):
+            solver = self._followers[j]
+            desired = self.desired_positions(j, plan)
+            solver.set("desired_position", desired)
+            solver.set("camera_position", plan.positions_m)
+            solver.set("camera_yaw", plan.gimbal_yaw_rad)
+            solver.set("camera_pitch", plan.gimbal_pitch_rad)
+            f_plan, outcome, f_warm = self._solve_position(
+                solver, name, states[name], time_s, desired[-1]
+            )
+            results.append(_result(name, "follower_position", outcome))
+            f_plan, outcome = self._solve_heading(self._lights[j], f_plan, f_warm, states[name])
+            results.append(_result(name, "light_heading", outcome))
+            self.plans[name] = f_plan
+        solver_ms = sum(r.solve_time_ms for r in results)
+        total_ms = (time.perf_counter() - started) * 1e3
+        return StepResult(time_s, dict(self.plans), tuple(results), solver_ms, total_ms - solver_ms)
+
+
+def _result(uav: str, problem: str, outcome) -> SolveResult:
+    return SolveResult(
+        uav=uav,
+        problem=problem,
+        status=outcome.status,
+        iterations=outcome.iterations,
+        solve_time_ms=outcome.solve_time_ms,
+        cost=outcome.cost,
+        cost_by_term=outcome.cost_by_term,
+        min_constraint=outcome.min_constraint,
+        relaxed_m=outcome.relaxed_m,
+    )
+
+
+def advance_states(plans: Mapping[str, Plan], steps: int = 1) -> dict[str, UAVState]:
+    """The arc model as the plant: each UAV's state after flying its plan for ``steps`` arcs."""
+    return {
+        name: UAVState(
+            plan.positions_m[steps - 1].copy(),
+            float(plan.headings_rad[steps - 1]),
+            float(plan.gimbal_yaw_rad[steps - 1]),
+        )
+        for name, plan in plans.items()
+    }

@@ -1,0 +1,101 @@
+"""Light scoring inside a closed-loop run: pick the frames while flying, score them at the end.
+
+While the run flies, :class:`LightingSampler` says when a scoring frame of the current segment
+falls due (the frame rule of :func:`~lightcrew.evaluation.lighting_frames.scoring_times`) and
+keeps the :class:`~lightcrew.evaluation.lighting_frames.FrameState` taken then (cheap: no
+rendering during the flight). At the end, :func:`score_run_lighting` renders and scores each
+segment, writes one contact sheet per scored segment (``lighting/segment_<k>_<ooi>.png``) and
+``plots/lighting.png``, and returns the per-segment ``metrics.json`` entries.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lightcrew.evaluation.contact_sheet import write_contact_sheet
+from lightcrew.evaluation.lighting_frames import DEFAULT_SETTLE_S, FrameState, scoring_times
+from lightcrew.evaluation.lighting_plots import write_lighting_plot
+from lightcrew.evaluation.ooi_scores import (
+    LightScorer,
+    ScoringSettings,
+    SegmentLighting,
+    dose_by_ooi,
+)
+from lightcrew.sim.mission import Mission
+from lightcrew.sim.scene import SceneInfo
+
+
+class LightingSampler:
+    """The scoring instants of every segment, and the states recorded at them."""
+
+    def __init__(
+        self, mission: Mission, frames: int = 1, settle_s: float = DEFAULT_SETTLE_S
+    ) -> None:
+        self._due = [list(scoring_times(s, frames, settle_s)) for s in mission.segments]
+        self.states: dict[int, list[FrameState]] = {i: [] for i in range(len(self._due))}
+
+    def due(self, segment_index: int, t_s: float) -> bool:
+        """True once per scoring instant of ``segment_index`` that ``t_s`` (s) has reached."""
+        pending = self._due[segment_index]
+        if pending and t_s >= pending[0]:
+            pending.pop(0)
+            return True
+        return False
+
+    def record(self, segment_index: int, state: FrameState) -> None:
+        self.states[segment_index].append(state)
+
+
+@dataclass(frozen=True)
+class RunLighting:
+    """Scores of a run: ``results`` per scored segment, ``entries`` their metrics.json
+    dicts keyed by segment index, ``dose_by_ooi``, the files written (relative to the output
+    folder) and the wall time spent (s)."""
+
+    results: tuple[SegmentLighting, ...]
+    entries: dict[int, dict[str, object]]
+    dose_by_ooi: dict[str, dict[str, float | bool | None]]
+    outputs: tuple[str, ...] = ()
+    wall_s: float = 0.0
+    frame_rule: str = field(
+        default=(
+            "scoring_times: frames per segment at the middles of equal parts of "
+            "[t_start + min(10 s, 0.4 * duration), t_end]"
+        )
+    )
+
+
+def score_run_lighting(
+    mission: Mission,
+    scene: SceneInfo,
+    states: dict[int, list[FrameState]],
+    out_dir: Path | None = None,
+    plots: bool = True,
+    settings: ScoringSettings | None = None,
+) -> RunLighting:
+    """Score every segment with recorded states; write contact sheets and the summary plot
+    under ``out_dir`` (nothing is written when it is None)."""
+    started = time.perf_counter()
+    with LightScorer(mission, scene, settings) as scorer:
+        results = tuple(
+            scorer.score_segment(index, segment_states)
+            for index, segment_states in sorted(states.items())
+            if segment_states
+        )
+    outputs: list[str] = []
+    if out_dir is not None:
+        for r in results:
+            sheet = out_dir / "lighting" / f"segment_{r.segment_index:02d}_{r.ooi}.png"
+            outputs.append(str(write_contact_sheet(r, sheet).relative_to(out_dir)))
+        if plots and results:
+            plot = write_lighting_plot(list(results), out_dir / "plots" / "lighting.png")
+            outputs.append(str(plot.relative_to(out_dir)))
+    return RunLighting(
+        results=results,
+        entries={r.segment_index: r.to_json() for r in results},
+        dose_by_ooi=dose_by_ooi(list(results)),
+        outputs=tuple(outputs),
+        wall_s=time.perf_counter() - started,
+    )

@@ -1,0 +1,110 @@
+"""``lightcrew run [MISSION] [--out DIR] [--seed N] [--no-video] [--rerun] [--quiet]``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from lightcrew.errors import InputError
+
+EXIT_CODES = {"completed": 0, "interrupted": 130}
+"""Process exit status per run exit status; any abort (collision, nan, ...) exits 1."""
+
+
+def add_video_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--width", type=int, default=640, help="video width, px, even (640)")
+    parser.add_argument("--height", type=int, default=480, help="video height, px, even (480)")
+    parser.add_argument(
+        "--fps",
+        type=float,
+        default=10.0,
+        help="video frames per simulated second (10; a 640x480 frame with shadowed spotlights "
+        "costs ~0.2-0.3 s on a CPU)",
+    )
+    parser.add_argument(
+        "--max-frames", type=int, default=None, help="stop the video after N frames"
+    )
+    parser.add_argument("--no-overview", action="store_true", help="skip overview.mp4")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "run",
+        help="fly a mission closed loop (MPC + flight controllers in MuJoCo) and write its outputs",
+        description=(
+            "Fly MISSION (default: the Saint Nicholas tour): the formation MPC every n·Δt drives "
+            "the flight controllers, physics at 500 Hz, until the expert path and its hold are "
+            "flown or an abort (collision, nan, fly_away, timeout, interrupted). Writes "
+            "metrics.json, trajectories/, plots/, preview.mp4 and overview.mp4 (unless "
+            "--no-video) and recording.rrd (--rerun) into --out; see docs/outputs.md. Exit "
+            "status 0 when completed, 1 after an abort, 130 when interrupted, 2 on bad input."
+        ),
+    )
+    parser.add_argument("mission", nargs="?", default=None, help="mission .toml (default: tour)")
+    parser.add_argument("--out", type=Path, default=Path("runs/latest"), help="output folder")
+    parser.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
+    parser.add_argument("--no-video", action="store_true", help="no preview/overview videos")
+    parser.add_argument("--rerun", action="store_true", help="also write recording.rrd")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--duration", type=float, default=None, help="fly only this many sim s")
+    parser.add_argument("--timeout", type=float, default=None, help="wall-clock budget, s")
+    parser.add_argument("--csv", action="store_true", help="trajectory tables as CSV")
+    add_video_arguments(parser)
+    parser.set_defaults(handler=run)
+
+
+def video_config(args: argparse.Namespace):
+    from lightcrew.sim.run_config import VideoConfig
+
+    if getattr(args, "no_video", True):
+        return None
+    try:
+        return VideoConfig(
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            overview=not args.no_overview,
+            max_frames=args.max_frames,
+        )
+    except ValueError as error:
+        raise InputError(
+            None,
+            "--width/--height/--fps/--max-frames",
+            str(error),
+            "use even sizes, fps > 0 and max-frames >= 1",
+        ) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from lightcrew.paths import default_mission
+    from lightcrew.sim.run_config import RunConfig
+    from lightcrew.sim.runner import run_mission
+
+    mission = Path(args.mission) if args.mission else default_mission()
+    try:
+        config = RunConfig(
+            out_dir=args.out,
+            seed=args.seed,
+            video=video_config(args),
+            rerun=args.rerun,
+            progress=not args.quiet,
+            duration_s=args.duration,
+            timeout_s=args.timeout,
+            trajectory_format="csv" if args.csv else "parquet",
+        )
+    except ValueError as error:
+        raise InputError(
+            None,
+            "--seed/--duration/--timeout",
+            str(error),
+            "use a seed >= 0 and positive durations",
+        ) from None
+    result = run_mission(mission, config)
+    m = result.metrics
+    print(
+        f"{m['mission']}: {result.exit_status} ({result.reason}); sim {m['sim_time_s']:.1f} s, "
+        f"RTF {m['realtime_factor']}, collisions {m['collisions']}, "
+        f"min clearance {m['min_clearance_m']} m, fov intrusion {m['fov_intrusion_s']} s"
+    )
+    print(f"outputs in {result.out_dir}")
+    return EXIT_CODES.get(result.exit_status, 1)

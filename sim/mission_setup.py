@@ -1,0 +1,182 @@
+"""From a loaded mission to the things a run flies: the fleet, the MPC and its reference.
+
+Naming: the fleet's UAVs are ``leader`` and the followers' roles (``key``, ``fill``...); the
+formation MPC names them ``leader``, ``follower_1``, ``follower_2``... in the same order.
+Start poses: the leader on the first waypoint; each follower behind the camera on its role's
+side, outside the camera's view and clear of obstacles (its desired formation position may lie
+inside the view: the MPC's view term then moves it out); every UAV hovering, facing the first OoI.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lightcrew.controllers.formation import role_angle_rad
+from lightcrew.controllers.obstacle_map import ConvexObstacle, ObstacleMap
+from lightcrew.controllers.reference import LightingSegment, MissionReference
+from lightcrew.controllers.step import FormationMPC
+from lightcrew.evaluation.preflight_geometry import planned_frame
+from lightcrew.sim.fleet import UavSpec
+from lightcrew.sim.mission import LEADER, Mission
+from lightcrew.sim.scene import SceneInfo
+
+
+@dataclass(frozen=True)
+class CrewNames:
+    """Fleet names (``leader``, roles) and the MPC's names for the same UAVs, in fleet order."""
+
+    fleet: tuple[str, ...]
+    mpc: tuple[str, ...]
+
+    @property
+    def followers(self) -> tuple[str, ...]:
+        return self.fleet[1:]
+
+
+def crew_names(mission: Mission, mpc: FormationMPC) -> CrewNames:
+    return CrewNames((LEADER, *mission.formation.followers), tuple(mpc.names))
+
+
+def mission_reference(mission: Mission, scene: SceneInfo) -> MissionReference:
+    """The MPC's view of the mission: timed expert path and lighting segments with OoI targets."""
+    segments = []
+    for s in mission.segments:
+        ooi = scene.ooi(s.ooi)
+        segments.append(
+            LightingSegment(
+                t_start_s=s.t_start_s,
+                t_end_s=s.t_end_s,
+                ooi_target_m=np.asarray(ooi.target_m, dtype=float),
+                ooi_normal=np.asarray(ooi.normal, dtype=float),
+                technique=s.technique,
+                target_lux=s.target_lux,
+                key_fill_ratio=s.key_fill_ratio,
+                light_distance_min_m=s.light_distance_min_m,
+                light_distance_max_m=s.light_distance_max_m,
+            )
+        )
+    return MissionReference(
+        np.asarray(mission.path.times_s, dtype=float),
+        np.asarray(mission.path.positions_m, dtype=float),
+        tuple(segments),
+    )
+
+
+SLAB_HALF_THICKNESS_M = 0.5
+SLAB_MARGIN_M = 5.0
+"""Floor and ceiling slabs overhang the interior box by this much on every side, m."""
+
+
+def height_limit_slabs(scene: SceneInfo, r_a_m: float) -> tuple[ConvexObstacle, ConvexObstacle]:
+    """The interior box's height limits as two box obstacles (docs/scene_convention.md: the
+    floor and the vault are not obstacles, height limits come from the interior box).
+
+    The floor slab's top lies r_a below the interior's lowest point and the ceiling slab's
+    bottom r_a above its highest, so the MPC's hard constraint (body origins at least r_a from
+    every obstacle) keeps the planned points inside the interior's height range.
+    """
+    low, high = np.asarray(scene.interior_min_m, float), np.asarray(scene.interior_max_m, float)
+    centre_xy = (low[:2] + high[:2]) / 2
+    half_xy = (high[:2] - low[:2]) / 2 + SLAB_MARGIN_M
+    slabs = []
+    for name, z in (
+        ("height_limit_floor", low[2] - r_a_m - SLAB_HALF_THICKNESS_M),
+        ("height_limit_ceiling", high[2] + r_a_m + SLAB_HALF_THICKNESS_M),
+    ):
+        slabs.append(
+            ConvexObstacle(
+                name=name,
+                body=f"obstacle_{name}",
+                kind="box",
+                position_m=np.array([*centre_xy, z]),
+                rotation=np.eye(3),
+                size_m=np.array([*half_xy, SLAB_HALF_THICKNESS_M]),
+            )
+        )
+    return slabs[0], slabs[1]
+
+
+def mpc_obstacle_map(scene_model, scene: SceneInfo, r_a_m: float) -> ObstacleMap:
+    """The scene's obstacles (``ObstacleMap.from_model``) plus :func:`height_limit_slabs`."""
+    scene_map = ObstacleMap.from_model(scene_model)
+    return ObstacleMap.from_obstacles([*scene_map.obstacles, *height_limit_slabs(scene, r_a_m)])
+
+
+def build_mpc(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> FormationMPC:
+    """The formation MPC of the mission (its MPCParams, roles, lights and camera)."""
+    formation = mission.formation
+    return FormationMPC(
+        mission.mpc,
+        obstacle_map,
+        mission_reference(mission, scene),
+        formation.followers,
+        intensity_cd=formation.intensity_cd,
+        fov_horizontal_deg=formation.fov_horizontal_deg,
+        aspect=formation.aspect_ratio,
+        geometry=formation.geometry,
+    )
+
+
+START_BEHIND_M = (1.5, 2.5, 0.5, 3.5)
+START_SIDE_M = (2.5, 3.0, 2.0, 3.5)
+"""Offsets tried for a follower's start, behind the camera and to its role's side, m."""
+
+
+def follower_start_positions(
+    mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap
+) -> np.ndarray:
+    """Start positions of the followers, (F, 3), m: behind the camera (outside its view) on
+    their role's side (a positive role angle is the camera's right), at the camera's height,
+    the first offset clear of obstacles by r_s and of the UAVs placed before by r_s."""
+    start = planned_frame(mission, scene, float(mission.path.times_s[0]))
+    yaw = float(start.yaw_rad)
+    forward = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    left = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    placed = [np.asarray(start.camera_m, dtype=float)]
+    clearance_needed = mission.mpc.r_s_m
+    geometry = mission.formation.geometry
+    technique = mission.segments[0].technique
+    positions = []
+    for index, role in enumerate(mission.formation.followers):
+        side = -np.sign(role_angle_rad(role, technique, geometry)) or (1.0 if index % 2 else -1.0)
+        candidates = [
+            placed[0] - behind * forward + side * lateral * left
+            for lateral in START_SIDE_M
+            for behind in START_BEHIND_M
+        ]
+        candidates += [c - 2 * side * lateral_offset(c, placed[0], left) for c in candidates]
+        clearance = obstacle_map.signed_distance(np.array(candidates))
+        chosen = start.lights_m[index]
+        for candidate, clear in zip(candidates, clearance, strict=True):
+            apart = min(np.linalg.norm(candidate - p) for p in placed)
+            if (
+                clear >= clearance_needed
+                and apart >= clearance_needed
+                and scene.contains(candidate)
+            ):
+                chosen = candidate
+                break
+        placed.append(np.asarray(chosen, dtype=float))
+        positions.append(np.asarray(chosen, dtype=float))
+    return np.array(positions).reshape(len(mission.formation.followers), 3)
+
+
+def lateral_offset(point: np.ndarray, camera: np.ndarray, left: np.ndarray) -> np.ndarray:
+    """The part of ``point − camera`` along ``left`` (to mirror a candidate to the other side)."""
+    return float(np.dot(point - camera, left)) * left
+
+
+def fleet_specs(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> list[UavSpec]:
+    """Leader on the first waypoint, followers from :func:`follower_start_positions`, all facing
+    the first OoI."""
+    start = planned_frame(mission, scene, float(mission.path.times_s[0]))
+    yaw = float(start.yaw_rad)
+    specs = [UavSpec(LEADER, "camera", tuple(map(float, start.camera_m)), yaw)]
+    lights = follower_start_positions(mission, scene, obstacle_map)
+    for role, position in zip(mission.formation.followers, lights, strict=True):
+        specs.append(
+            UavSpec(role, "light", tuple(map(float, position)), yaw, mission.formation.intensity_cd)
+        )
+    return specs

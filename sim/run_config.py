@@ -1,0 +1,74 @@
+"""Settings of one closed-loop run (``lightcrew run``); invalid values raise at construction."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lightcrew.sim.abort import AbortLimits
+
+
+@dataclass(frozen=True)
+class VideoConfig:
+    """Videos of a run: ``width`` x ``height`` pixels (even), ``fps`` frames per simulated second.
+
+    ``overview``: also render ``overview.mp4`` from a third-person camera following the
+    formation (rendered without shadows: half the cost). ``max_frames``: stop recording after
+    this many frames (None: the whole run). ``shadow_size``: shadow-map resolution, px.
+    """
+
+    width: int = 640
+    height: int = 480
+    fps: float = 10.0
+    overview: bool = True
+    max_frames: int | None = None
+    shadow_size: int = 1024
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0 or self.width % 2 or self.height % 2:
+            raise ValueError(
+                f"video size must be positive and even, got {self.width}x{self.height}"
+            )
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"video fps must be > 0, got {self.fps}")
+        if self.max_frames is not None and self.max_frames < 1:
+            raise ValueError(f"max_frames must be >= 1, got {self.max_frames}")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run.
+
+    out_dir: output folder (created). seed: overrides the mission's seed (None: the mission's).
+    video: None for ``--no-video``. rerun: write ``recording.rrd``. progress: show the bar.
+    metrics_hz: rate of the exact distance and view tests, of the trajectory tables and of the
+    Rerun time series (a divisor of the 500 Hz physics rate). duration_s: fly only this much of
+    the mission (None: path end + hold). timeout_s: wall-clock budget (None: unlimited).
+    trajectory_format: ``parquet`` or ``csv``.
+    """
+
+    out_dir: Path
+    seed: int | None = None
+    video: VideoConfig | None = field(default_factory=VideoConfig)
+    rerun: bool = False
+    progress: bool = True
+    plots: bool = True
+    metrics_hz: float = 10.0
+    duration_s: float | None = None
+    timeout_s: float | None = None
+    trajectory_format: str = "parquet"
+    limits: AbortLimits = field(default_factory=AbortLimits)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out_dir", Path(self.out_dir))
+        if self.seed is not None and self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if not (math.isfinite(self.metrics_hz) and self.metrics_hz > 0):
+            raise ValueError(f"metrics_hz must be > 0, got {self.metrics_hz}")
+        if self.duration_s is not None and not self.duration_s > 0:
+            raise ValueError(f"duration_s must be > 0, got {self.duration_s}")
+        if self.timeout_s is not None and not self.timeout_s > 0:
+            raise ValueError(f"timeout_s must be > 0, got {self.timeout_s}")
+        if self.trajectory_format not in ("parquet", "csv"):
+            raise ValueError("trajectory_format must be 'parquet' or 'csv'")

@@ -1,0 +1,63 @@
+"""`lightcrew check`: the verdict of each run, the table, the exit status and bad input."""
+
+from __future__ import annotations
+
+import pytest
+
+from lightcrew.cli import main
+from lightcrew.commands.check import COLUMNS, format_table, verdict
+
+
+def _metrics(**overrides):
+    base = {"completed": True, "exit_status": "completed", "collisions": 0, "fov_intrusion_s": 0.0}
+    return {**base, **overrides}
+
+
+def test_verdict_fails_on_collision_intrusion_or_abort():
+    assert verdict(_metrics()) == "ok"
+    assert verdict(_metrics(collisions=2)) == "collision"
+    assert verdict(_metrics(fov_intrusion_s=0.1)) == "view intrusion"
+    assert verdict(_metrics(completed=False, exit_status="timeout")) == "timeout"
+    # An abort by collision is reported once, not twice.
+    assert verdict(_metrics(completed=False, exit_status="collision", collisions=1)) == "collision"
+
+
+def test_table_has_one_aligned_row_per_run():
+    rows = [
+        ["ci_short", "0", "completed", *["1.0"] * 8, "ok"],
+        ["tour", "1", "collision", *["22.5"] * 8, "collision"],
+    ]
+    lines = format_table(rows).splitlines()
+    assert len(lines) == 3 and lines[0].split()[0] == COLUMNS[0]
+    assert len({line.index("completed") if "completed" in line else None for line in lines}) >= 1
+    assert lines[1].index("0") == lines[2].index("1")  # the seed column lines up
+
+
+def test_check_rejects_bad_seeds(capsys):
+    assert main(["check", "--seeds", "0"]) == 2
+    assert "--seeds" in capsys.readouterr().err
+
+
+def test_check_exits_non_zero_when_a_run_does_not_complete(tmp_path, capsys):
+    # A 10 ms wall-clock budget cannot fly ci_short: the run times out and check fails.
+    from lightcrew.paths import scenes_dir
+
+    mission = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
+    status = main(["check", str(mission), "--timeout", "0.01", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert status == 1
+    assert "timeout" in out and "FAILED" in out
+    assert (tmp_path / "ci_short-seed0" / "metrics.json").is_file()
+
+
+@pytest.mark.slow
+def test_check_passes_a_clean_short_flight(tmp_path, capsys):
+    from lightcrew.paths import scenes_dir
+
+    mission = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
+    status = main(["check", str(mission), "--duration", "4", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert status == 0, out
+    assert "check: passed" in out
+    row = next(line for line in out.splitlines() if line.startswith("ci_short  0"))
+    assert row.split()[-1] == "ok"

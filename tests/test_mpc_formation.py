@@ -1,0 +1,95 @@
+"""Formation geometry (§5): role sides and angles, light distance, gimbal aim."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lightcrew.controllers.formation import (
+    desired_light_position,
+    desired_light_positions_along,
+    gimbal_angles_to_target,
+    light_distance_m,
+    role_angle_rad,
+    role_light_distance_m,
+)
+from lightcrew.sim.photometry import illuminance_lux
+
+CAMERA = np.array([0.0, 0.0, 1.5])
+TARGET = np.array([4.0, 0.0, 2.0])  # the camera looks along +x; its right is −y
+
+
+def _signed_angle_deg(camera, target, light):
+    """Angle at the target from the camera direction to the light, + = camera's right."""
+    a, b = (camera - target)[:2], (light - target)[:2]
+    return math.degrees(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b))
+
+
+@pytest.mark.parametrize(
+    ("role", "technique", "angle", "side_sign"),
+    [("key", "three_point", -45, +1), ("fill", "three_point", 45, -1),
+     ("key", "side_light", -90, +1), ("side", "side_light", -90, +1),
+     ("fill", "side_light", 90, -1)],
+)  # fmt: skip
+def test_roles_sit_at_their_angle_on_the_documented_side(role, technique, angle, side_sign):
+    light = desired_light_position(CAMERA, TARGET, role, technique, 2.0)
+    assert np.linalg.norm(light - TARGET) == pytest.approx(2.0)
+    assert light[2] == pytest.approx(TARGET[2])
+    assert _signed_angle_deg(CAMERA, TARGET, light) == pytest.approx(angle)
+    # Key on the camera's left (+y here), fill on its right (−y): the paper's fill on the right.
+    assert np.sign(light[1]) == side_sign
+    assert math.degrees(role_angle_rad(role, technique)) == pytest.approx(angle)
+
+
+def test_back_light_is_behind_and_above_the_target():
+    light = desired_light_position(CAMERA, TARGET, "back", "three_point", 2.0)
+    assert light[0] > TARGET[0] and light[2] > TARGET[2] + 1.0
+    assert np.linalg.norm(light - TARGET) == pytest.approx(2.0)
+
+
+def test_unknown_role_or_technique_is_rejected():
+    with pytest.raises(ValueError, match="technique"):
+        role_angle_rad("key", "rembrandt")
+    with pytest.raises(ValueError, match="role"):
+        role_angle_rad("side", "three_point")
+
+
+def test_light_distance_delivers_the_requested_illuminance_and_is_clipped():
+    d = light_distance_m(2500.0, 300.0, 0.5, 10.0, incidence_cos=0.8)
+    assert illuminance_lux(2500.0, d, 0.8) == pytest.approx(300.0)
+    assert light_distance_m(2500.0, 300.0, 3.5, 10.0) == 3.5
+    assert light_distance_m(2500.0, 1.0, 0.5, 4.0) == 4.0
+    # Fill gets target/ratio -> farther; the incidence is the light's angle to the normal.
+    normal = np.array([-1.0, 0.0, 0.0])
+    key = role_light_distance_m(CAMERA, TARGET, normal, "key", "three_point", 2500, 300, 0.5, 10)
+    fill = role_light_distance_m(CAMERA, TARGET, normal, "fill", "three_point", 2500, 300, 0.5, 10)
+    assert key == pytest.approx(math.sqrt(2500 * math.cos(math.pi / 4) / 300))
+    assert fill == pytest.approx(key * math.sqrt(2.0))
+    # Raking light has grazing incidence: as close as the mission allows.
+    side = role_light_distance_m(CAMERA, TARGET, normal, "side", "side_light", 2500, 300, 0.8, 10)
+    assert side == 0.8
+
+
+def test_vectorised_positions_match_the_single_point_form():
+    cameras = np.array([[0.0, 0.0, 1.5], [1.0, -1.0, 1.0]])
+    targets = np.array([[4.0, 0.0, 2.0], [4.0, 2.0, 2.5]])
+    normals = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    chi = np.array([math.pi / 4, -math.pi / 2])  # fill (half the lux at ratio 2), side
+    out = desired_light_positions_along(cameras, targets, normals, chi, np.zeros(2),
+                                        np.array([150.0, 300.0]), np.full(2, 0.5),
+                                        np.full(2, 10.0), 2500.0)  # fmt: skip
+    for i, (role, technique) in enumerate([("fill", "three_point"), ("side", "side_light")]):
+        d = role_light_distance_m(cameras[i], targets[i], normals[i], role, technique,
+                                  2500, 300, 0.5, 10)  # fmt: skip
+        expected = desired_light_position(cameras[i], targets[i], role, technique, d)
+        np.testing.assert_allclose(out[i], expected, atol=1e-12)
+
+
+def test_gimbal_aims_at_the_target():
+    yaw, pitch = gimbal_angles_to_target(CAMERA, TARGET)
+    assert float(yaw) == pytest.approx(0.0)
+    assert float(pitch) == pytest.approx(math.atan2(0.5, 4.0))
+    yaw, pitch = gimbal_angles_to_target(np.array([[0, 0, 3.0]]), np.array([[0, -2, 1.0]]))
+    assert yaw[0] == pytest.approx(-math.pi / 2) and pitch[0] == pytest.approx(-math.pi / 4)

@@ -1,0 +1,149 @@
+"""Each MPC cost term and constraint against hand-computed values on tiny (N = 2) problems."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from lightcrew.controllers.avoidance import avoidance, avoidance_paper, avoidance_residual
+from lightcrew.controllers.mpc_obstacles import ObstacleSlots
+from lightcrew.controllers.obstacle_map import ConvexObstacle, ObstacleMap
+from lightcrew.controllers.problems import (
+    FAR_AWAY_M,
+    follower_position_problem,
+    heading_problem,
+    leader_position_problem,
+)
+from lightcrew.controllers.view_pyramid import half_angles_rad, signed_distance
+
+SPHERE = ConvexObstacle(
+    name="ball", body="obstacle_ball", kind="sphere", position_m=np.array([0.5, -2.0, 1.5]),
+    rotation=np.eye(3), size_m=np.array([0.5, 0.0, 0.0]), hull_halfspaces=None,
+)  # fmt: skip
+SLOTS = ObstacleSlots(ObstacleMap.from_obstacles([SPHERE])).nearest(np.zeros((1, 3)), 1)[0]
+# Inputs v = 1, w = 0, K = 0 from (0, 0, 1.5) heading +x, Δt = 0.5: p(1) = (0.5, 0, 1.5),
+# p(2) = (1, 0, 1.5).
+X_STRAIGHT = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def _evaluate(problem, x, values: dict) -> tuple[dict[str, float], np.ndarray]:
+    p = np.zeros(problem.layout.size)
+    for name, value in values.items():
+        problem.layout.pack(p, name, value)
+    function = ca.Function(
+        "f", [problem.x, problem.p], [problem.term_costs(), problem.constraints()]
+    )
+    terms, g = function(x, p)
+    return dict(zip(problem.term_names, terms.full().ravel(), strict=True)), g.full().ravel()
+
+
+def _barrier(d, r_s=2.0, r_a=1.0):
+    return ((d - r_s) / (d - r_a)) ** 2 if d < r_s else 0.0
+
+
+LEADER_VALUES = {
+    "pose0": [0, 0, 1.5, 0], "u_prev": [0.5, 0.2, 0.1], "step_s": 0.5, "obstacles": SLOTS,
+    "others": [[0.5, 1.5, 1.5], [FAR_AWAY_M] * 3],
+    "expert_path": [[0.5, 1.0, 1.5], [1.0, 0.0, 3.5]], "ooi_target": [[0.5, 3.0, 1.5]] * 2,
+    "alpha": 1.5, "beta1": 0.2, "beta2": 0.2, "beta3": 0.2, "gamma": 0.2, "delta": 0.01,
+    "epsilon": 0.1, "epsilon_excess_share": 0.0, "r_s": 2.0, "r_a": 1.0,
+}  # fmt: skip
+
+
+def test_leader_terms_match_hand_values():
+    problem = leader_position_problem(2, 1, 1)
+    terms, g = _evaluate(problem, X_STRAIGHT, LEADER_VALUES)
+    n = 2
+    assert terms["path"] == pytest.approx(1.5 / n * (1.0 + 4.0))
+    assert terms["smooth_speed"] == pytest.approx(0.2 / n * 0.5**2)
+    assert terms["smooth_ascent"] == pytest.approx(0.2 / n * 0.2**2)
+    assert terms["smooth_curvature"] == pytest.approx(0.2 / n * 0.1**2)
+    d_team = [1.5, math.hypot(0.5, 1.5)]
+    assert terms["team"] == pytest.approx(0.2 / n * (_barrier(d_team[0]) + _barrier(d_team[1])))
+    d_obstacle = [1.5, math.hypot(0.5, 2.0) - 0.5]
+    expected_obstacles = 0.01 / n * (1 * _barrier(d_obstacle[0]) + 2 * _barrier(d_obstacle[1]))
+    assert terms["obstacles"] == pytest.approx(expected_obstacles)
+    assert terms["ooi_side"] == pytest.approx(0.1 / n * (9.0 + 9.25))
+    np.testing.assert_allclose(
+        g, [d_obstacle[0] - 1, d_obstacle[1] - 1, d_team[0] - 1, d_team[1] - 1]
+    )
+
+
+def test_leader_ooi_side_excess_reading():
+    problem = leader_position_problem(2, 1, 1)
+    terms, _ = _evaluate(problem, X_STRAIGHT, {**LEADER_VALUES, "epsilon_excess_share": 1.0})
+    # k=1: |o − p| = 3, expert stand-off |o − p_ex| = 2 -> excess 1; k=2: leader closer -> 0.
+    assert terms["ooi_side"] == pytest.approx(0.1 / 2 * 1.0**2)
+
+
+def test_follower_terms_match_hand_values():
+    problem = follower_position_problem(2, 1, 1)
+    half_h, half_v = half_angles_rad(90.0, 4 / 3)
+    values = {
+        "pose0": [0, 0, 1.5, 0], "u_prev": [1.0, 0.0, 0.0], "step_s": 0.5, "obstacles": SLOTS,
+        "others": [[FAR_AWAY_M] * 3] * 2,
+        "desired_position": [[0.5, 0.0, 2.5], [1.0, 1.0, 1.5]],
+        # Camera at the start point looking along +y: p(1), p(2) lie 0.5 m and 1 m to its right.
+        "camera_position": [[0.0, 0.0, 1.5]] * 2, "camera_yaw": [math.pi / 2] * 2,
+        "camera_pitch": [0.0, 0.0], "half_h": half_h, "half_v": half_v,
+        "vartheta": 1.5, "iota1": 0.5, "iota2": 0.5, "iota3": 0.1, "kappa": 0.1, "lam": 0.1,
+        "mu": 0.1, "r_s": 2.0, "r_a": 1.0, "d_s": 1.0, "d_a": 0.3,
+    }  # fmt: skip
+    terms, g = _evaluate(problem, X_STRAIGHT, values)
+    assert terms["formation"] == pytest.approx(1.5 / 2 * 2.0)
+    assert terms["team"] == 0.0
+    assert terms["smooth_speed"] == 0.0
+    # Distance right of the optical axis x at 45° half-angle: s = x·cos 45°.
+    s = [0.5 * math.cos(math.pi / 4), 1.0 * math.cos(math.pi / 4)]
+    expected_view = 0.1 / 2 * sum(((si - 1.0) / (si - 0.3)) ** 2 for si in s)
+    assert terms["view"] == pytest.approx(expected_view)
+    np.testing.assert_allclose(g[-2:], [s[0] - 0.3, s[1] - 0.3])
+
+
+def test_heading_terms_use_the_shortest_angle():
+    problem = heading_problem(2)
+    values = {"phi0": 3.0, "rate_prev": 0.5, "step_s": 0.5, "desired_heading": [-3.1, 3.0],
+              "track": 0.1, "smooth": 1.0}  # fmt: skip
+    terms, g = _evaluate(problem, np.array([0.2, 0.0]), values)
+    # φ(1) = φ(2) = 3.1; −3.1 is 2π − 6.2 = 0.0832 rad away, not 6.2.
+    errors = [2 * math.pi - 6.2, -0.1]
+    assert terms["heading"] == pytest.approx(0.1 / 2 * sum(e * e for e in errors))
+    assert terms["smooth_rate"] == pytest.approx(1.0 / 2 * (0.3**2 + 0.2**2))
+    assert g.size == 0
+
+
+def test_avoidance_function_and_its_guard():
+    d = np.array([0.5, 1.0, 1.02, 1.2, 1.5, 1.99, 2.0, 3.0])
+    paper = avoidance_paper(d, 2.0, 1.0)
+    guarded = avoidance(d, 2.0, 1.0)
+    assert paper[0] == 0.0 and paper[1] == 0.0  # the paper's literal form vanishes inside r_a
+    np.testing.assert_allclose(guarded[3:], paper[3:])  # identical above the guard
+    assert guarded[-2:].tolist() == [0.0, 0.0]
+    assert np.all(np.diff(guarded) <= 0.0)  # monotone: never a pull into r_a
+    assert guarded[0] > guarded[1] > guarded[2] > 100.0
+    assert np.all(avoidance_residual(d, 2.0, 1.0) <= 0.0)
+
+
+def test_view_pyramid_half_angles_and_signed_distance():
+    half_h, half_v = half_angles_rad(90.0, 4 / 3)
+    assert math.degrees(half_h) == pytest.approx(45.0)
+    assert math.degrees(half_v) == pytest.approx(math.degrees(math.atan(0.75)))
+    apex = np.zeros(3)
+    # On the axis at 2 m: nearest border is the top/bottom plane, 2·sin(36.87°) = 1.2 m away.
+    assert signed_distance([2, 0, 0], apex, 0.0, 0.0, half_h, half_v) == pytest.approx(-1.2)
+    # On the left border plane, and outside to the right.
+    assert signed_distance([2, 2, 0], apex, 0.0, 0.0, half_h, half_v) == pytest.approx(0.0)
+    assert signed_distance([0, -3, 0], apex, 0.0, 0.0, half_h, half_v) == pytest.approx(
+        3 * math.cos(half_h)
+    )
+    # Pitched up 30°: a point on the new axis is inside, the old axis point nearer the border.
+    pitched = signed_distance(
+        [math.cos(0.5236), 0, math.sin(0.5236)], apex, 0, 0.5236, half_h, half_v
+    )
+    assert pitched == pytest.approx(-math.sin(half_v), abs=1e-4)
+    # Vectorised over points and apexes.
+    many = signed_distance(np.array([[2, 0, 0], [0, -3, 0]]), apex, 0.0, 0.0, half_h, half_v)
+    assert many.shape == (2,)

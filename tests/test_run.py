@@ -1,0 +1,157 @@
+"""`lightcrew run` end to end on the short CI mission: safety, outputs, video, Rerun, determinism.
+
+One full ci_short flight with a small, short video and the Rerun recording is shared by the
+output tests (module fixture); the determinism test flies a short stretch twice without video.
+"""
+
+from __future__ import annotations
+
+import json
+
+import imageio.v3 as iio
+import numpy as np
+import pandas as pd
+import pytest
+import rerun as rr
+
+from lightcrew.evaluation.metrics_json import without_wall_clock
+from lightcrew.paths import scenes_dir
+from lightcrew.sim.abort import AbortLimits, RunAbortError, check_finite, check_fly_away
+from lightcrew.sim.mission import load_mission_and_scene
+from lightcrew.sim.run_config import RunConfig, VideoConfig
+from lightcrew.sim.runner import MissionRun, run_mission
+
+CI_SHORT = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
+VIDEO = VideoConfig(width=160, height=120, fps=1.0, max_frames=12)
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ci_short")
+    result = run_mission(CI_SHORT, RunConfig(out_dir=out, video=VIDEO, rerun=True, progress=False))
+    return result, out
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_ci_short_completes_without_collision_or_view_intrusion(flown):
+    result, _ = flown
+    m = result.metrics
+    assert m["exit_status"] == "completed", m["exit_reason"]
+    assert m["completed"] is True and m["sim_time_s"] == pytest.approx(m["planned_time_s"])
+    assert m["collisions"] == 0
+    assert m["fov_intrusion_s"] == 0.0, m["min_frustum_distance_m"]
+    assert m["min_clearance_m"] > 0.0 and m["min_separation_m"] > 0.0
+    assert m["mpc"]["failures"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_every_output_exists_and_parses(flown):
+    result, out = flown
+    m = json.loads((out / "metrics.json").read_text())
+    assert m == json.loads(json.dumps(result.metrics))
+    assert [entry["ooi"] for entry in m["lighting"]] == ["christ_statue", "pulpit"]
+    for entry in m["lighting"]:
+        assert set(entry["light_angle_error_deg"]) == {"key", "fill"}
+        assert all(v is not None and v >= 0 for v in entry["light_distance_m"].values())
+    for name in ("leader", "key", "fill"):
+        table = pd.read_parquet(out / "trajectories" / f"{name}.parquet")
+        assert len(table) == pytest.approx(m["sim_time_s"] * 10, abs=2)  # 10 Hz rows
+        for column in ("t_s", "x_m", "vx_m_s", "sp_x", "gimbal_yaw_rad", "plan_x_8", "cost_total"):
+            assert column in table and table[column].notna().any(), column
+        assert np.all(np.diff(table["t_s"]) > 0)
+    assert "cost_path" in pd.read_parquet(out / "trajectories" / "leader.parquet")
+    assert "cost_formation" in pd.read_parquet(out / "trajectories" / "key.parquet")
+    for plot in ("plots/trajectories.png", "plots/cost.png"):
+        image = iio.imread(out / plot)
+        assert image.shape[0] > 200 and image.std() > 5  # a drawn figure, not blank
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_videos_decode_with_the_expected_frames_and_are_not_blank(flown):
+    _, out = flown
+    for name in ("preview.mp4", "overview.mp4"):
+        frames = np.stack(list(iio.imiter(out / name)))
+        assert frames.shape == (VIDEO.max_frames, VIDEO.height, VIDEO.width, 3), name
+        assert frames.std() > 5.0 and frames.mean() > 3.0, name
+        # The scene moves: consecutive frames differ.
+        assert np.abs(np.diff(frames.astype(float), axis=0)).mean() > 0.1, name
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_rerun_file_loads_back_with_the_logged_entities(flown):
+    _, out = flown
+    entities = {
+        str(chunk.entity_path) for chunk in rr.chunk.RrdReader(out / "recording.rrd").stream()
+    }
+    expected_entities = (
+        "/world/uav/leader",
+        "/world/trail/key",
+        "/world/plan/fill",
+        "/camera/image",
+        "/metrics/separation_m",
+        "/world/scene/wall_east_box",
+    )
+    for expected in expected_entities:
+        assert expected in entities, sorted(entities)[:20]
+
+
+@pytest.mark.slow
+def test_same_seed_gives_the_same_metrics(tmp_path):
+    runs = []
+    for k in range(2):
+        config = RunConfig(
+            out_dir=tmp_path / f"run{k}", video=None, progress=False, plots=False, duration_s=6.0
+        )
+        runs.append(run_mission(CI_SHORT, config).metrics)
+    first, second = (
+        json.loads((tmp_path / f"run{k}" / "metrics.json").read_text()) for k in range(2)
+    )
+    assert without_wall_clock(first) == without_wall_clock(second)
+    assert first["wall_time_s"] > 0 and first["sim_time_s"] == pytest.approx(6.0)
+    a = pd.read_parquet(tmp_path / "run0" / "trajectories" / "key.parquet")
+    b = pd.read_parquet(tmp_path / "run1" / "trajectories" / "key.parquet")
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_ctrl_c_leaves_a_readable_partial_result(tmp_path):
+    mission, scene, model = load_mission_and_scene(CI_SHORT)
+    run = MissionRun(mission, scene, model, RunConfig(out_dir=tmp_path, video=None, progress=False))
+
+    def press_ctrl_c(sim):
+        if sim.time_s >= 1.5:
+            raise KeyboardInterrupt
+
+    run.sim.every(0.5, press_ctrl_c, "operator")
+    result = run.run()
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert result.exit_status == m["exit_status"] == "interrupted"
+    assert m["partial"] is True and m["completed"] is False
+    assert m["sim_time_s"] == pytest.approx(1.5, abs=0.01)
+    assert len(pd.read_parquet(tmp_path / "trajectories" / "leader.parquet")) >= 15
+
+
+def test_abort_checks_name_the_status():
+    limits = AbortLimits()
+    box = (np.zeros(3), np.full(3, 10.0))
+    inside = np.array([[5.0, 5.0, 5.0]])
+    check_fly_away(("leader",), inside, np.array([0.1]), *box, limits, 1.0)  # no abort
+    with pytest.raises(RunAbortError) as outside:
+        check_fly_away(
+            ("leader",), np.array([[5.0, 12.0, 5.0]]), np.array([0.1]), *box, limits, 1.0
+        )
+    assert outside.value.status == "fly_away" and "left the interior" in outside.value.reason
+    with pytest.raises(RunAbortError, match="from its setpoint"):
+        check_fly_away(("leader",), inside, np.array([3.0]), *box, limits, 1.0)
+
+    class State:
+        qpos = np.array([0.0, np.nan])
+        qvel = np.zeros(2)
+        time = 2.0
+
+    with pytest.raises(RunAbortError) as nan:
+        check_finite(State())
+    assert nan.value.status == "nan"
