@@ -44,14 +44,23 @@ class MPCParams:
     # Radii [G]: avoidance r_a < safety r_s; view pyramid d_a < d_s.
     r_a_m: float = 1.0  # hard minimum distance to obstacles and other plans, m
     r_s_m: float = 2.0  # barrier starts acting at this distance, m
-    d_a_m: float = 0.3  # hard minimum signed distance outside the view pyramid, m
-    d_s_m: float = 1.0  # pyramid barrier starts acting at this distance, m
+    # d_a / d_s are measured from the light's hull (the MPC adds the airframe's hull reach,
+    # FormationMPC(hull_reach_m=...)); r_a / r_s from the body origin (r_a must exceed the reach).
+    d_a_m: float = 0.3  # hard minimum hull clearance outside the view pyramid, m
+    d_s_m: float = 1.0  # pyramid barrier starts acting at this hull clearance, m
+    # Height limits [G]: body origins stay this far (plus the hull reach) inside the interior
+    # box's z range (floor / vault), a hard bound on z(k).
+    height_margin_m: float = 0.3
     # Input bounds [G] (indoor limits, below the flight controller's).
     v_min_m_s: float = 0.0  # forward speed
     v_max_m_s: float = 1.5
     w_max_m_s: float = 1.0  # |ascent speed|
     curvature_max_1_m: float = 1.5  # |K|
     gimbal_rate_max_rad_s: float = 0.5  # |ω| (MRS "slow" yaw limit)
+    # Acceleration limits [G] (MRS "slow" preset): |v(k) − v(k−1)|, |w(k) − w(k−1)| ≤ a·Δt with
+    # u(0) the measured velocity, and the turning (centripetal) acceleration |K v²|.
+    accel_max_m_s2: float = 1.0
+    lateral_accel_max_m_s2: float = 1.0
 
     def __post_init__(self) -> None:
         problems = []

@@ -202,6 +202,28 @@ def _team_and_obstacles(
     )
 
 
+def _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n):
+    """Hard height bounds and acceleration limits, ``g ≥ 0`` rows (height, dynamics).
+
+    Height: ``z(k) − z_min ≥ 0`` and ``z_max − z(k) ≥ 0`` (body origins; the caller puts the
+    hull reach and a margin into the bounds). Dynamics: ``a·Δt ∓ (u(k) − u(k−1)) ≥ 0`` for the
+    forward and the ascent speed, k = 1..N with u(0) the measured velocity, and the turning
+    acceleration ``a_lat ∓ K(k)·v(k)² ≥ 0``.
+    """
+    z_min, z_max = layout.add("z_min"), layout.add("z_max")
+    accel = layout.add("accel_max")
+    lateral = layout.add("lateral_accel_max")
+    z = ca.vertcat(*(position[2] for position in positions))
+    height = ca.vertcat(z - z_min, z_max - z)
+    rows = []
+    for previous, values in ((u_prev[0], v), (u_prev[1], w)):
+        change = values - ca.vertcat(previous, values[: n - 1])
+        rows += [accel * step_s - change, accel * step_s + change]
+    turning = curvature * v * v
+    rows += [lateral - turning, lateral + turning]
+    return height, ca.vertcat(*rows)
+
+
 def leader_position_problem(
     horizon_steps: int, n_others: int, obstacle_slots: int
 ) -> ProblemDefinition:
@@ -238,8 +260,15 @@ def leader_position_problem(
         "obstacles": obstacle_res,
         "ooi_side": ca.vertcat(literal, excess_residual),
     }
-    g = ca.vertcat(obstacle_g, team_g)
-    names = ("obstacles",) * obstacle_g.numel() + ("team",) * team_g.numel()
+    step_s = layout.symbols[list(layout.shapes).index("step_s")]
+    height_g, dynamics_g = _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n)
+    g = ca.vertcat(obstacle_g, team_g, height_g, dynamics_g)
+    names = (
+        ("obstacles",) * obstacle_g.numel()
+        + ("team",) * team_g.numel()
+        + ("height",) * height_g.numel()
+        + ("dynamics",) * dynamics_g.numel()
+    )
     return ProblemDefinition(
         f"leader_position_n{n}_o{n_others}_s{obstacle_slots}", "leader_position", n, n_others,
         x, layout.vector(), layout, residuals, g, names, state, rolled, hessian_weights,
@@ -287,8 +316,16 @@ def follower_position_problem(
         * avoidance_residual_sx(view_s, weights["d_s"], weights["d_a"]),
     }
     hessian_weights["view"] = avoidance_curvature_weight_sx(view_s, weights["d_s"], weights["d_a"])
-    g = ca.vertcat(obstacle_g, team_g, view_s - weights["d_a"])
-    names = ("obstacles",) * obstacle_g.numel() + ("team",) * team_g.numel() + ("view",) * n
+    step_s = layout.symbols[list(layout.shapes).index("step_s")]
+    height_g, dynamics_g = _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n)
+    g = ca.vertcat(obstacle_g, team_g, view_s - weights["d_a"], height_g, dynamics_g)
+    names = (
+        ("obstacles",) * obstacle_g.numel()
+        + ("team",) * team_g.numel()
+        + ("view",) * n
+        + ("height",) * height_g.numel()
+        + ("dynamics",) * dynamics_g.numel()
+    )
     return ProblemDefinition(
         f"follower_position_n{n}_o{n_others}_s{obstacle_slots}", "follower_position", n, n_others,
         x, layout.vector(), layout, residuals, g, names, state, rolled, hessian_weights,

@@ -1,5 +1,9 @@
 """End of a run: close the recorders, reduce the metrics, write every output (docs/outputs.md).
 
+Light scoring (renders of the frames recorded in flight, contact sheets, ``plots/lighting.png``)
+runs here when ``RunConfig.scoring`` is on; its entries are merged into the flight's ``lighting``
+list per segment and its wall time is ``timing.lighting_s``.
+
 Also splits the wall-clock time: the MPC, the setpoint link, metrics, logging, rendering,
 encoding and Rerun are timed where they run; physics is ``mj_step``'s cost measured on a copy of
 the final state times the number of steps; flight control is the rest of the loop (the
@@ -15,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
+from lightcrew.evaluation.lighting_run import RunLighting, score_run_lighting
 from lightcrew.evaluation.metrics_json import read_metrics, write_metrics
 from lightcrew.evaluation.plots import plot_costs, plot_trajectories
 from lightcrew.evaluation.preflight_geometry import outline
@@ -100,6 +105,18 @@ def _write_plots(run: MissionRun) -> list:
     ]
 
 
+def _scoring_summary(run: MissionRun, lit: RunLighting | None) -> dict[str, Any]:
+    """Whether the light was scored, which segments were, and by which frame rule."""
+    if lit is None:
+        return {"enabled": False, "segments_scored": [], "frame_rule": None}
+    return {
+        "enabled": True,
+        "segments_scored": sorted(lit.entries),
+        "frames": sum(len(v) for v in run.lighting.states.values()),
+        "frame_rule": lit.frame_rule,
+    }
+
+
 def finish_outputs(
     run: MissionRun, status: str, reason: str, wall_s: float, started_utc: str
 ) -> RunResult:
@@ -125,6 +142,13 @@ def finish_outputs(
     outputs += [str(p.relative_to(config.out_dir)) for p in traj_paths]
     if config.plots:
         outputs += [str(p.relative_to(config.out_dir)) for p in _write_plots(run)]
+    lit = None
+    if config.scoring:
+        lit = score_run_lighting(
+            run.mission, run.scene, run.lighting.states, config.out_dir, plots=config.plots
+        )
+        timing["lighting_s"] = lit.wall_s
+        outputs += list(lit.outputs)
     physics_s = physics_step_s(run.model, sim.data) * sim.tick
     in_tasks = sum(
         timing.get(k, 0.0)
@@ -179,7 +203,13 @@ def finish_outputs(
         },
         "outputs": sorted([*outputs, "metrics.json"]),
     }
+    metrics["lighting_scoring"] = _scoring_summary(run, lit)
+    if lit is not None:
+        for i, entry in enumerate(metrics["lighting"]):
+            entry.update(lit.entries.get(i, {}))
+        metrics["lighting_dose_by_ooi"] = lit.dose_by_ooi
     timing["writing_s"] = time.perf_counter() - writing_started
+    timing["total_s"] = wall_s + timing["writing_s"]  # flight + every output, scoring included
     metrics["timing"] = {k: round(v, 3) for k, v in sorted(timing.items())}
     written = read_metrics(write_metrics(config.out_dir / "metrics.json", metrics))
     return RunResult(status, reason, written, config.out_dir)

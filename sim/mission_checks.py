@@ -19,17 +19,22 @@ from lightcrew.controllers.formation import (
     desired_light_position,
     light_direction,
     role_illuminance_lux,
+    role_light_distance_m,
 )
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.params import MPCParams
 from lightcrew.errors import MissionError
 from lightcrew.sim.mission_schema import TableReader, suggestion
 from lightcrew.sim.mission_types import ExpertPath, Formation, Segment
-from lightcrew.sim.photometry import distance_for_illuminance
-from lightcrew.sim.scene import SceneInfo
+from lightcrew.sim.photometry import illuminance_lux
+from lightcrew.sim.scene import ObjectOfInterest, SceneInfo
 
 MAX_DRAWN_LIGHTS = 8
 """MuJoCo's classic renderer draws at most this many lights."""
+
+ILLUMINANCE_TOLERANCE_STOPS = 0.5
+"""A planned light within half a stop (a factor sqrt(2)) of its requested illuminance counts as
+on target; beyond that the validator warns that the OoI will be brighter or dimmer."""
 
 LEG_SAMPLE_SPACING_M = 0.1
 """Spacing of the samples that test a path leg against the obstacles, m."""
@@ -165,6 +170,52 @@ def _check_speeds(path: ExpertPath, mpc: MPCParams) -> list[str]:
     return warnings
 
 
+def planned_light_illuminance(
+    cameras_m: np.ndarray,
+    ooi: ObjectOfInterest,
+    role: str,
+    segment: Segment,
+    formation: Formation,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the formation puts ``role``'s light for each camera position (N, 3) and the
+    illuminance it then gives at the OoI target, ((N, 3) m, (N,) lux).
+
+    The positions are the formation's own (:func:`role_light_distance_m` and
+    :func:`desired_light_position`, height offset included, as the MPC's
+    ``desired_light_positions_along``); the light is aimed at the target, so the illuminance is
+    ``I · cos(incidence) / r²`` from the actual light-to-target vector.
+    """
+    lights = np.array(
+        [
+            desired_light_position(
+                camera,
+                ooi.target_m,
+                role,
+                segment.technique,
+                role_light_distance_m(
+                    camera,
+                    ooi.target_m,
+                    ooi.normal,
+                    role,
+                    segment.technique,
+                    formation.intensity_cd,
+                    segment.target_lux,
+                    segment.light_distance_min_m,
+                    segment.light_distance_max_m,
+                    segment.key_fill_ratio,
+                    formation.geometry,
+                ),
+                formation.geometry,
+            )
+            for camera in np.atleast_2d(cameras_m)
+        ]
+    ).reshape(-1, 3)
+    to_light = lights - ooi.target_m
+    r = np.linalg.norm(to_light, axis=-1)
+    normal = np.asarray(ooi.normal, float) / np.linalg.norm(ooi.normal)
+    return lights, illuminance_lux(formation.intensity_cd, r, to_light @ normal / r)
+
+
 def _check_lights(
     path: ExpertPath,
     formation: Formation,
@@ -183,8 +234,10 @@ def _check_lights(
         ooi = scene.ooi(segment.ooi)
         # The camera positions this segment flies to: its inner waypoints and its end.
         inner = path.times_s[(path.times_s > segment.t_start_s) & (path.times_s < segment.t_end_s)]
-        cameras = path.position_at(np.append(inner, segment.t_end_s))
-        cameras = cameras[(cameras - ooi.target_m) @ ooi.normal > 0]
+        camera_times = np.append(inner, segment.t_end_s)
+        cameras = path.position_at(camera_times)
+        in_front = (cameras - ooi.target_m) @ ooi.normal > 0
+        cameras, camera_times = cameras[in_front], camera_times[in_front]
         if len(cameras) == 0:
             warnings.append(
                 f"segment[{i}]: no waypoint of this segment is in front of {segment.ooi!r} "
@@ -203,29 +256,24 @@ def _check_lights(
                     f"{segment.ooi!r} and cannot light it"
                 )
                 continue
-            unclipped = np.array(
-                [distance_for_illuminance(formation.intensity_cd, lux, c) for c in incidence]
-            )
             low, high = segment.light_distance_min_m, segment.light_distance_max_m
-            if unclipped.max() > high + 1e-9:
-                warnings.append(
-                    f"segment[{i}]: the {role} light needs up to {unclipped.max():.2f} m for "
-                    f"{lux:g} lux at {formation.intensity_cd:g} cd, beyond light_distance_max_m "
-                    f"= {high} m: it will be brighter"
-                )
-            if unclipped.min() < low - 1e-9:
-                warnings.append(
-                    f"segment[{i}]: the {role} light needs only {unclipped.min():.2f} m for "
-                    f"{lux:g} lux, nearer than light_distance_min_m = {low} m: it will be dimmer"
-                )
-            lights = desired_light_position(
-                cameras,
-                ooi.target_m,
-                role,
-                segment.technique,
-                np.clip(unclipped, low, high),
-                formation.geometry,
+            lights, lux_at_target = planned_light_illuminance(
+                cameras, ooi, role, segment, formation
             )
+            stops = np.log2(lux_at_target / lux)
+            for too, off in (
+                ("brighter", stops > ILLUMINANCE_TOLERANCE_STOPS),
+                ("dimmer", stops < -ILLUMINANCE_TOLERANCE_STOPS),
+            ):
+                if np.any(off):
+                    extreme = np.max if too == "brighter" else np.min
+                    warnings.append(
+                        f"segment[{i}]: the planned {role} light gives                         f"{extreme(lux_at_target[off]):.0f} lux at the {segment.ooi!r} target "
+                        f"for {lux:g} lux asked ({formation.intensity_cd:g} cd, light distance "
+                        f"{low}-{high} m) at {int(np.sum(off))} of {len(cameras)} filming "
+                        f"waypoints (t = {', '.join(f'{t:g}' for t in camera_times[off])} s): "
+                        f"it will be {too}"
+                    )
             clearance = obstacle_map.signed_distance(lights)
             outside = ~scene.contains(lights)
             if np.any(outside):

@@ -45,7 +45,9 @@ class RunConfig:
     metrics_hz: rate of the exact distance and view tests, of the trajectory tables and of the
     Rerun time series (a divisor of the 500 Hz physics rate). duration_s: fly only this much of
     the mission (None: path end + hold). timeout_s: wall-clock budget (None: unlimited).
-    trajectory_format: ``parquet`` or ``csv``.
+    trajectory_format: ``parquet`` or ``csv``. scoring: render and score the light on each
+    segment's OoI (``lighting`` in metrics.json, contact sheets, ``plots/lighting.png`` when
+    ``plots``); needs offscreen GL. False (``--no-scoring``): flight metrics only.
     """
 
     out_dir: Path
@@ -58,6 +60,7 @@ class RunConfig:
     duration_s: float | None = None
     timeout_s: float | None = None
     trajectory_format: str = "parquet"
+    scoring: bool = True
     limits: AbortLimits = field(default_factory=AbortLimits)
 
     def __post_init__(self) -> None:

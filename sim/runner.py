@@ -7,6 +7,11 @@ trajectory tables and the Rerun series at ``RunConfig.metrics_hz`` (10 Hz), vide
 ``VideoConfig.fps``. The run ends when the expert path and its hold are flown (``completed``) or
 at the first abort (:mod:`lightcrew.sim.abort`); every output is written in both cases.
 
+Light scoring (:mod:`lightcrew.evaluation.lighting_run`, on unless ``RunConfig.scoring`` is off):
+while flying, the 10 Hz sample records the camera and lights at each segment's scoring instant
+(no rendering in the loop); the end of the run renders and scores them. Scoring needs offscreen
+GL: a run with scoring on fails before flying when there is none.
+
 Faults listed in the mission are not injected yet (a later issue); metrics.json says so.
 """
 
@@ -37,6 +42,8 @@ from lightcrew.evaluation.flight_metrics import (
 )
 from lightcrew.evaluation.frustum import FrustumProbe
 from lightcrew.evaluation.geom_probes import ContactMonitor, DistanceProbe
+from lightcrew.evaluation.lighting_frames import frame_state_from_data
+from lightcrew.evaluation.lighting_run import LightingSampler
 from lightcrew.evaluation.metrics_json import write_metrics
 from lightcrew.evaluation.trajectory_log import TrajectoryLog, cost_columns, plan_columns
 from lightcrew.sim.abort import RunAbortError, check_finite, check_fly_away
@@ -46,6 +53,7 @@ from lightcrew.sim.flight_controller import Mode
 from lightcrew.sim.loop import Simulation
 from lightcrew.sim.mission import Mission, load_mission_and_scene
 from lightcrew.sim.mission_setup import build_mpc, crew_names, fleet_specs, mpc_obstacle_map
+from lightcrew.sim.render import RenderBackendError, check_gl_backend
 from lightcrew.sim.run_config import RunConfig
 from lightcrew.sim.scene import SceneInfo
 from lightcrew.sim.setpoints import GimbalSetpoint, TrajectorySetpoint
@@ -67,6 +75,17 @@ class RunResult:
     @property
     def completed(self) -> bool:
         return self.exit_status == "completed"
+
+
+def require_scoring_renderer() -> None:
+    """Raise RenderBackendError before flying when light scoring cannot render offscreen."""
+    try:
+        check_gl_backend()
+    except RenderBackendError as error:
+        raise RenderBackendError(
+            f"light scoring renders offscreen: {error}; or run without scores (--no-scoring, "
+            "RunConfig(scoring=False))"
+        ) from None
 
 
 def optical_axis(data: mujoco.MjData, camera_id: int) -> np.ndarray:
@@ -101,6 +120,8 @@ class MissionRun:
         self.scene = scene
         self.config = config
         self.seed = mission.seed if config.seed is None else config.seed
+        if config.scoring:
+            require_scoring_renderer()
         self.timing: dict[str, float] = {}
         started = time.perf_counter()
         self.obstacle_map = mpc_obstacle_map(scene_model, scene, mission.mpc.r_a_m)
@@ -145,6 +166,11 @@ class MissionRun:
             ),
         )
         self.log = TrajectoryLog(self.names.fleet)
+        self.lighting = LightingSampler(mission)
+        self._light_handles = [
+            (role, uav.light_id, uav.body_id)
+            for role, uav in zip(self.names.followers, self.followers, strict=True)
+        ]
         self.step_results: list[StepResult] = []
         self.tracking_cost: dict[str, list[tuple[float, float]]] = {n: [] for n in self.names.fleet}
         self._last_solve: dict[str, tuple[dict, str]] = {}
@@ -248,6 +274,13 @@ class MissionRun:
             ]
         )
         segment = self.mission.path.segment_index_at(t)
+        if self.config.scoring and self.lighting.due(segment, t):
+            self.lighting.record(
+                segment,
+                frame_state_from_data(
+                    self.model, data, t, self.leader.camera_id, self._light_handles
+                ),
+            )
         target = self.targets[segment].target_m
         normal = self.targets[segment].normal
         cam = self.leader.camera_id

@@ -23,9 +23,10 @@ def test_verdict_fails_on_collision_intrusion_or_abort():
 
 
 def test_table_has_one_aligned_row_per_run():
+    middle = len(COLUMNS) - 4  # between mission, seed, status and the verdict
     rows = [
-        ["ci_short", "0", "completed", *["1.0"] * 8, "ok"],
-        ["tour", "1", "collision", *["22.5"] * 8, "collision"],
+        ["ci_short", "0", "completed", *["1.0"] * middle, "ok"],
+        ["tour", "1", "collision", *["22.5"] * middle, "collision"],
     ]
     lines = format_table(rows).splitlines()
     assert len(lines) == 3 and lines[0].split()[0] == COLUMNS[0]

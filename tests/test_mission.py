@@ -379,9 +379,21 @@ def test_side_light_missions_use_side_lighting(relative: str) -> None:
     assert "side_light" in {s.technique for s in mission.segments}
 
 
-def test_raking_mission_grazes_the_mosaic_at_5_to_15_degrees() -> None:
-    mission = load_mission(scenes_dir() / "mosaic_wall/missions/raking.toml")
-    assert 75.0 <= mission.formation.geometry.side_angle_deg <= 85.0
+def test_raking_mission_grazes_its_oois_at_5_to_15_degrees() -> None:
+    """The planned light meets each OoI's target at a conservation raking angle (5-15 deg to
+    the surface) at the instant each segment is scored (the camera holds square on there; the
+    mosaic segment's last 20 s are the transit to the plaster)."""
+    from lightcrew.evaluation.lighting_frames import scoring_times
+    from lightcrew.evaluation.preflight_geometry import planned_frame
+    from lightcrew.evaluation.relief import grazing_angle_deg
+
+    mission, scene, _ = load_mission_and_scene(scenes_dir() / "mosaic_wall/missions/raking.toml")
+    for seg in mission.segments:
+        ooi = scene.ooi(seg.ooi)
+        for t in scoring_times(seg):
+            frame = planned_frame(mission, scene, float(t))
+            angle = grazing_angle_deg(frame.lights_m[0], ooi.target_m[None], ooi.normal)[0]
+            assert 5.0 <= angle <= 15.0, (seg.ooi, float(t), float(angle))
 
 
 def test_docs_show_every_field() -> None:

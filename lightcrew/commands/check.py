@@ -1,7 +1,13 @@
-"""``lightcrew check [MISSION...] [--seeds K]``: fly missions headless, print a table, gate CI.
+"""``lightcrew check [MISSION...] [--seeds K] [--score]``: fly missions headless, gate CI.
 
 Exit status 1 if any run collides, has a view intrusion (``fov_intrusion_s`` > 0) or does not
 complete; 0 otherwise. Each run's outputs go to ``--out/<mission>-seed<k>/`` (no videos).
+
+Light scoring is off by default: the check is a flight-safety gate, its verdict never reads a
+light score, and scoring renders (seconds per segment on a CPU) would only lengthen CI and make
+it need GL. ``--score`` scores each run as ``lightcrew run`` does (metrics.json ``lighting``,
+contact sheets) and adds a ``quality`` column (the mean overall light quality of the scored
+segments), still without gating on it.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ COLUMNS = (
     "sep. m",
     "track m",
     "fails",
+    "quality",
     "verdict",
 )
 
@@ -34,7 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Fly each MISSION (default: the Saint Nicholas tour) for seeds 0..K-1 without video "
             "and print one row per run. Exits 1 if any run collides, has a follower in the "
-            "camera view (fov_intrusion_s > 0) or does not complete."
+            "camera view (fov_intrusion_s > 0) or does not complete. Light scores only with "
+            "--score (they never change the verdict)."
         ),
     )
     parser.add_argument("missions", nargs="*", help="mission .toml files (default: tour)")
@@ -45,6 +53,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--duration", type=float, default=None, help="fly only the first N sim s of each mission"
     )
     parser.add_argument("--progress", action="store_true", help="show each run's progress bar")
+    parser.add_argument(
+        "--score",
+        action="store_true",
+        help="also render and score the light of each run (off: the check gates flight safety "
+        "only; scoring needs offscreen GL)",
+    )
     parser.set_defaults(handler=run)
 
 
@@ -58,6 +72,12 @@ def verdict(metrics: dict) -> str:
     if (metrics["fov_intrusion_s"] or 0.0) > 0.0:
         reasons.append("view intrusion")
     return ", ".join(dict.fromkeys(reasons)) or "ok"
+
+
+def mean_quality(metrics: dict) -> float | None:
+    """Mean overall light quality (0-1) of the scored segments; None when none was scored."""
+    scores = [e["quality"] for e in metrics["lighting"] if e.get("quality") is not None]
+    return sum(scores) / len(scores) if scores else None
 
 
 def _fmt(value, digits: int = 2) -> str:
@@ -93,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=args.progress,
                 timeout_s=args.timeout,
                 duration_s=args.duration,
+                scoring=args.score,
             )
             m = run_mission(mission, config).metrics
             result = verdict(m)
@@ -110,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
                     _fmt(m["min_separation_m"]),
                     _fmt(m["tracking_rmse_m"]),
                     str(m["mpc"]["failures"]),
+                    _fmt(mean_quality(m)),
                     result,
                 ]
             )

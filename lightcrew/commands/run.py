@@ -1,4 +1,4 @@
-"""``lightcrew run [MISSION] [--out DIR] [--seed N] [--no-video] [--rerun] [--quiet]``."""
+"""``lightcrew run [MISSION] [--out DIR] [--seed N] [--no-video] [--no-scoring] [--rerun] ...``."""
 
 from __future__ import annotations
 
@@ -36,7 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "the flight controllers, physics at 500 Hz, until the expert path and its hold are "
             "flown or an abort (collision, nan, fly_away, timeout, interrupted). Writes "
             "metrics.json, trajectories/, plots/, preview.mp4 and overview.mp4 (unless "
-            "--no-video) and recording.rrd (--rerun) into --out; see docs/outputs.md. Exit "
+            "--no-video), the light scores of every OoI with their contact sheets in lighting/ "
+            "(unless --no-scoring; needs offscreen GL) and recording.rrd (--rerun) into --out; "
+            "see docs/outputs.md. Exit "
             "status 0 when completed, 1 after an abort, 130 when interrupted, 2 on bad input."
         ),
     )
@@ -44,6 +46,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/latest"), help="output folder")
     parser.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
     parser.add_argument("--no-video", action="store_true", help="no preview/overview videos")
+    parser.add_argument(
+        "--no-scoring",
+        action="store_true",
+        help="skip the light scores (renders at the end of the run): flight metrics only",
+    )
     parser.add_argument("--rerun", action="store_true", help="also write recording.rrd")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--duration", type=float, default=None, help="fly only this many sim s")
@@ -91,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
             duration_s=args.duration,
             timeout_s=args.timeout,
             trajectory_format="csv" if args.csv else "parquet",
+            scoring=not args.no_scoring,
         )
     except ValueError as error:
         raise InputError(
