@@ -13,7 +13,7 @@ Which geoms count is fixed by docs/scene_convention.md: group-3 geoms of bodies 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import casadi
@@ -267,12 +267,7 @@ class ObstacleMap:
         mujoco.mj_forward(model, data)
         obstacles = []
         unnamed_count: dict[str, int] = {}
-        for geom_id in range(model.ngeom):
-            if model.geom_group[geom_id] != COLLISION_GROUP:
-                continue
-            body = owning_obstacle_body(model, int(model.geom_bodyid[geom_id]))
-            if body is None:
-                continue
+        for geom_id, body in obstacle_collision_geoms(model):
             geom_type = int(model.geom_type[geom_id])
             kind = CONVEX_GEOM_KINDS.get(geom_type)
             geom_name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom_id)
@@ -390,6 +385,16 @@ class ObstacleMap:
                 offsets[o.body] = rng.normal(0.0, sigma_m, size=3)
             moved.append(replace(o, position_m=np.asarray(o.position_m) + offsets[o.body]))
         return ObstacleMap(moved)
+
+
+def obstacle_collision_geoms(model: mujoco.MjModel) -> Iterator[tuple[int, str]]:
+    """(geom id, owning body name) of every group-3 geom of a wall_/obstacle_/ooi_* body."""
+    for geom_id in range(model.ngeom):
+        if model.geom_group[geom_id] != COLLISION_GROUP:
+            continue
+        body = owning_obstacle_body(model, int(model.geom_bodyid[geom_id]))
+        if body is not None:
+            yield geom_id, body
 
 
 def owning_obstacle_body(model: mujoco.MjModel, body_id: int) -> str | None:

@@ -20,6 +20,7 @@ from lightcrew.controllers.obstacle_map import (
     COLLISION_GROUP,
     CONVEX_GEOM_KINDS,
     OBSTACLE_BODY_PREFIXES,
+    obstacle_collision_geoms,
     owning_obstacle_body,
 )
 from lightcrew.errors import InputError, SceneError
@@ -226,12 +227,7 @@ def _marked_bodies(model: mujoco.MjModel, path: Path) -> tuple[list[str], list[s
 
 def _check_collision_geoms(model: mujoco.MjModel, path: Path, required: list[str]) -> None:
     has_collision = set()
-    for geom_id in range(model.ngeom):
-        if model.geom_group[geom_id] != COLLISION_GROUP:
-            continue
-        body = owning_obstacle_body(model, int(model.geom_bodyid[geom_id]))
-        if body is None:
-            continue
+    for geom_id, body in obstacle_collision_geoms(model):
         geom_type = int(model.geom_type[geom_id])
         if geom_type not in CONVEX_GEOM_KINDS:
             owner = int(model.geom_bodyid[geom_id])

@@ -11,6 +11,21 @@ from pathlib import Path
 import numpy as np
 
 from . import shapes
+from .fixtures import (
+    AltarTable,
+    boxed_fixture,
+    fixture_materials,
+    hanging_chandelier,
+    organ_loft,
+    painting_material,
+    pews_either_side_of_aisle,
+    pulpit,
+    scaffold_tower,
+    shell_materials,
+    statue_altar,
+    vault_ceiling,
+    wall_painting,
+)
 from .mjcf import SceneWriter, wall
 
 NAVE_LENGTH_M, NAVE_HALF_WIDTH_M, CHAPEL_DEPTH_M, WALL_H_M = 50.0, 7.0, 4.0, 15.0
@@ -20,26 +35,13 @@ INTERIOR_MIN = np.array([-24.5, -10.5, 0.3])
 INTERIOR_MAX = np.array([24.5, 10.5, 14.0])
 
 
-def _facing(normal_xy) -> float:
-    return float(np.arctan2(normal_xy[1], normal_xy[0]) + np.pi / 2)
-
-
 def build(folder: Path) -> Path:
     w = SceneWriter("sternberk", folder, INTERIOR_MIN, INTERIOR_MAX, extent_m=28.0)
-    w.material("floor_stone", [0.5, 0.48, 0.45, 1])
-    w.material("wall_plaster", [0.88, 0.85, 0.78, 1])
-    w.material("vault_fresco", [0.8, 0.74, 0.62, 1])
-    w.material("marble", [0.86, 0.84, 0.8, 1], specular=0.3, shininess=0.5)
-    w.material("stucco", [0.92, 0.9, 0.86, 1])
-    w.material("gilt", [0.78, 0.6, 0.28, 1], specular=0.5, shininess=0.6)
-    altar = w.texture("altar_painting", shapes.painting_image(300, 440, seed=21))
-    w.material("canvas", [1, 1, 1, 1], specular=0.05, texture=altar)
-    chapel = w.texture("chapel_painting", shapes.painting_image(200, 280, seed=22))
-    w.material("chapel_canvas", [1, 1, 1, 1], specular=0.05, texture=chapel)
-    w.material("dark_wood", [0.32, 0.2, 0.12, 1])
-    w.material("pipe_tin", [0.7, 0.7, 0.72, 1], specular=0.6, shininess=0.7)
-    w.material("brass", [0.7, 0.55, 0.3, 1], specular=0.5, shininess=0.5)
-    w.material("scaffold_steel", [0.5, 0.52, 0.55, 1], specular=0.3)
+    shell_materials(w, [0.5, 0.48, 0.45, 1], [0.88, 0.85, 0.78, 1], [0.8, 0.74, 0.62, 1])
+    fixture_materials(w, "marble", "stucco", "gilt")
+    painting_material(w, "canvas", "altar_painting", 300, 440, seed=21)
+    painting_material(w, "chapel_canvas", "chapel_painting", 200, 280, seed=22)
+    fixture_materials(w, "dark_wood", "pipe_tin", "brass", "scaffold_steel")
 
     world = w.worldbody
     outer_y = NAVE_HALF_WIDTH_M + CHAPEL_DEPTH_M
@@ -68,50 +70,17 @@ def build(folder: Path) -> Path:
             CHAPEL_DEPTH_M,
             "vault_fresco",
         )
-    w.geom(
-        world,
-        "collision",
-        name="vault",
-        type="box",
-        pos=[0, 0, WALL_H_M + 0.25],
-        size=[NAVE_LENGTH_M / 2, outer_y, 0.25],
-    )
     vault = shapes.barrel_vault_with_dome(
         NAVE_LENGTH_M, NAVE_HALF_WIDTH_M, WALL_H_M, 3.0, 0.0, 0.0, 0.0, shapes.COARSE_M
     )
-    w.geom(
-        world,
-        "visual",
-        name="vault_visual",
-        type="mesh",
-        mesh=w.mesh("vault", vault),
-        material="vault_fresco",
-        castshadow="false",
-    )
+    vault_ceiling(w, vault, (NAVE_LENGTH_M / 2, outer_y), WALL_H_M)
 
     # Walls: east (presbytery), west (entrance), the nave walls beyond the chapels, the chapel
     # back walls, and the piers dividing the chapels.
     h = WALL_H_M / 2
-    wall(
-        w,
-        "east",
-        [NAVE_LENGTH_M / 2, 0, h],
-        [-1, 0, 0],
-        2 * NAVE_HALF_WIDTH_M,
-        WALL_H_M,
-        1.0,
-        "wall_plaster",
-    )
-    wall(
-        w,
-        "west",
-        [-NAVE_LENGTH_M / 2, 0, h],
-        [1, 0, 0],
-        2 * NAVE_HALF_WIDTH_M,
-        WALL_H_M,
-        1.0,
-        "wall_plaster",
-    )
+    for end, sign in (("east", 1), ("west", -1)):
+        centre = [sign * NAVE_LENGTH_M / 2, 0, h]
+        wall(w, end, centre, [-sign, 0, 0], 2 * NAVE_HALF_WIDTH_M, WALL_H_M, 1.0, "wall_plaster")
     stub = NAVE_LENGTH_M / 2 - chapels_half_x
     for side, sign in (("north", 1), ("south", -1)):
         n = [0, -sign, 0]
@@ -174,282 +143,77 @@ def build(folder: Path) -> Path:
 
 def _obstacles(w: SceneWriter) -> None:
     pews = w.mesh("pews", shapes.pew_block(5.0, 8, 1.0, 0.1))
-    for tag, y in (("north", 3.8), ("south", -3.8)):
-        body = w.body(f"obstacle_pews_{tag}")
-        w.geom(body, "visual", type="mesh", mesh=pews, pos=[-14.0, y, 0], material="dark_wood")
-        w.geom(
-            body,
-            "collision",
-            name=f"obstacle_pews_{tag}_box",
-            type="box",
-            pos=[-10.5, y, 0.6],
-            size=[3.85, 2.55, 0.6],
-        )
+    pews_either_side_of_aisle(
+        w, pews, 3.8, front_x_m=-14.0, box_centre_x_m=-10.5, box_half_m=[3.85, 2.55, 0.6]
+    )
     chandelier = w.mesh("chandelier", shapes.chandelier(0.05, arms=8))
     for tag, x in (("west", -8.0), ("east", 8.0)):
-        body = w.body(f"obstacle_chandelier_{tag}")
-        bottom = np.array([x, 0.0, 8.5])
-        w.geom(body, "visual", type="mesh", mesh=chandelier, pos=bottom, material="brass")
-        w.geom(
-            body,
-            "visual",
-            type="cylinder",
-            size=[0.02, (18.0 - 10.1) / 2],
-            pos=[x, 0, (18.0 + 10.1) / 2],
-            material="brass",
+        hanging_chandelier(
+            w,
+            f"obstacle_chandelier_{tag}",
+            chandelier,
+            bottom=[x, 0.0, 8.5],
+            anchor_z_m=18.0,
+            chain_top_z_m=16.0,
+            radius_m=1.25,
         )
-        w.geom(
-            body,
-            "collision",
-            name=f"obstacle_chandelier_{tag}_body",
-            type="ellipsoid",
-            pos=bottom + np.array([0, 0, 0.75]),
-            size=[1.25, 1.25, 0.85],
-        )
-        w.geom(
-            body,
-            "collision",
-            name=f"obstacle_chandelier_{tag}_chain",
-            type="capsule",
-            fromto=[x, 0, 10.1, x, 0, 16.0],
-            size=[0.06],
-        )
-    body = w.body("obstacle_scaffold")
-    cx, cy, half, top = -12.3, 8.0, 1.0, 9.0
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            w.geom(
-                body,
-                "visual",
-                type="cylinder",
-                size=[0.025, top / 2],
-                pos=[cx + sx * (half - 0.03), cy + sy * (half - 0.03), top / 2],
-                material="scaffold_steel",
-            )
-    for z in np.arange(1.5, top + 0.01, 1.5):
-        w.geom(
-            body,
-            "visual",
-            type="box",
-            size=[half, half, 0.02],
-            pos=[cx, cy, z],
-            material="dark_wood",
-        )
-    w.geom(
-        body,
-        "collision",
-        name="obstacle_scaffold_box",
-        type="box",
-        pos=[cx, cy, top / 2],
-        size=[half + 0.05, half + 0.05, top / 2],
-    )
-    body = w.body("obstacle_confessional")
-    w.geom(
-        body,
-        "visual",
-        type="mesh",
-        mesh=w.mesh("confessional", shapes.confessional(0.1)),
+    scaffold_tower(w, (-12.3, 8.0), half_m=1.0, top_m=9.0, braces=False)
+    boxed_fixture(
+        w,
+        "obstacle_confessional",
+        w.mesh("confessional", shapes.confessional(0.1)),
         pos=[10.0, -10.3, 0],
-        euler=[0, 0, np.pi],
         material="dark_wood",
-    )
-    w.geom(
-        body,
-        "collision",
-        name="obstacle_confessional_box",
-        type="box",
-        pos=[10.0, -10.25, 1.45],
-        size=[1.35, 0.7, 1.45],
+        box_centre=[10.0, -10.25, 1.45],
+        box_half_m=[1.35, 0.7, 1.45],
+        yaw=np.pi,
     )
 
 
 def _objects_of_interest(w: SceneWriter) -> None:
     fine = shapes.FINE_M
-    # Main altar painting in the presbytery (east wall).
-    body = w.body("ooi_main_altar")
-    centre = np.array([NAVE_LENGTH_M / 2, 0.0, 6.5])
-    yaw = _facing([-1, 0])
-    w.geom(
-        body,
-        "visual",
-        type="mesh",
-        mesh=w.mesh("altar_canvas", shapes.painting_canvas(3.0, 4.4, 0.04, seed=21)),
-        pos=centre - [0.06, 0, 0],
-        euler=[0, 0, yaw],
-        material="canvas",
-    )
-    w.geom(
-        body,
-        "visual",
-        type="mesh",
-        mesh=w.mesh("altar_frame", shapes.carved_frame(3.0, 4.4, 0.4, fine)),
-        pos=centre,
-        euler=[0, 0, yaw],
-        material="gilt",
-    )
-    w.geom(
-        body,
-        "visual",
-        type="box",
-        size=[0.7, 1.8, 0.55],
-        pos=[NAVE_LENGTH_M / 2 - 0.9, 0, 0.55],
-        material="marble",
-    )
-    w.geom(
-        body,
-        "collision",
-        name="ooi_main_altar_frame",
-        type="box",
-        pos=centre - [0.1, 0, 0],
-        size=[0.1, 1.9, 2.6],
-    )
-    w.geom(
-        body,
-        "collision",
-        name="ooi_main_altar_table",
-        type="box",
-        pos=[NAVE_LENGTH_M / 2 - 0.9, 0, 0.55],
-        size=[0.7, 1.8, 0.55],
-    )
-    w.site(body, "ooi_main_altar_target", centre - [0.07, 0, 0], [-1, 0, 0])
-
-    # Chapel altars: statues in the north chapels, a painting in the middle south chapel.
-    statue = w.mesh("chapel_statue", shapes.robed_figure(1.8, fine, blessing=False, seed=31))
     outer_y = NAVE_HALF_WIDTH_M + CHAPEL_DEPTH_M
+    # Main altar painting in the presbytery (east wall).
+    wall_painting(
+        w,
+        "ooi_main_altar",
+        "altar",
+        centre=[NAVE_LENGTH_M / 2, 0.0, 6.5],
+        normal=[-1, 0],
+        size_m=(3.0, 4.4),
+        band_m=0.4,
+        seed=21,
+        canvas_material="canvas",
+        table=AltarTable((NAVE_LENGTH_M / 2 - 0.9, 0, 0.55), (0.7, 1.8, 0.55)),
+    )
+
+    # Chapel altars: statues in the north chapels (plinths 5 cm back towards the chapel wall),
+    # a painting in the middle south chapel.
+    statue = w.mesh("chapel_statue", shapes.robed_figure(1.8, fine, blessing=False, seed=31))
     for tag, x in (("north_west", CHAPEL_CENTRES_X[0]), ("north_middle", CHAPEL_CENTRES_X[1])):
-        body = w.body(f"ooi_chapel_{tag}")
-        y = outer_y - 0.6
-        w.geom(
-            body,
-            "visual",
-            type="box",
-            size=[1.0, 0.5, 0.6],
-            pos=[x, y + 0.05, 0.6],
-            material="marble",
+        statue_altar(
+            w,
+            f"ooi_chapel_{tag}",
+            (x, outer_y - 0.6),
+            normal_y=-1.0,
+            statue_mesh=statue,
+            statue_material="stucco",
+            plinth_offset_m=-0.05,
         )
-        w.geom(
-            body,
-            "visual",
-            type="mesh",
-            mesh=statue,
-            pos=[x, y, 1.2],
-            euler=[0, 0, _facing([0, -1])],
-            material="stucco",
-        )
-        w.geom(
-            body,
-            "collision",
-            name=f"ooi_chapel_{tag}_altar",
-            type="box",
-            pos=[x, y + 0.05, 0.6],
-            size=[1.0, 0.55, 0.6],
-        )
-        w.geom(
-            body,
-            "collision",
-            name=f"ooi_chapel_{tag}_statue",
-            type="capsule",
-            fromto=[x, y, 1.6, x, y, 2.7],
-            size=[0.4],
-        )
-        w.site(body, f"ooi_chapel_{tag}_target", [x, y - 0.28, 2.55], [0, -1, 0])
-    body = w.body("ooi_chapel_south_painting")
-    centre = np.array([CHAPEL_CENTRES_X[1], -outer_y, 4.0])
-    w.geom(
-        body,
-        "visual",
-        type="mesh",
-        mesh=w.mesh("chapel_canvas", shapes.painting_canvas(2.0, 2.8, 0.04, seed=22)),
-        pos=centre + np.array([0, 0.06, 0]),
-        euler=[0, 0, _facing([0, 1])],
-        material="chapel_canvas",
+    wall_painting(
+        w,
+        "ooi_chapel_south_painting",
+        "chapel",
+        centre=[CHAPEL_CENTRES_X[1], -outer_y, 4.0],
+        normal=[0, 1],
+        size_m=(2.0, 2.8),
+        band_m=0.3,
+        seed=22,
+        canvas_material="chapel_canvas",
     )
-    w.geom(
-        body,
-        "visual",
-        type="mesh",
-        mesh=w.mesh("chapel_frame", shapes.carved_frame(2.0, 2.8, 0.3, fine)),
-        pos=centre,
-        euler=[0, 0, _facing([0, 1])],
-        material="gilt",
-    )
-    w.geom(
-        body,
-        "collision",
-        name="ooi_chapel_south_painting_frame",
-        type="box",
-        pos=centre + np.array([0, 0.1, 0]),
-        size=[1.3, 0.1, 1.7],
-    )
-    w.site(body, "ooi_chapel_south_painting_target", centre + np.array([0, 0.07, 0]), [0, 1, 0])
 
     # Pulpit on the nave face of a north pier.
-    body = w.body("ooi_pulpit")
-    base = np.array([5.0, NAVE_HALF_WIDTH_M - 0.75, 3.0])
-    w.geom(
-        body,
-        "visual",
-        type="mesh",
-        mesh=w.mesh("pulpit", shapes.pulpit(0.04)),
-        pos=base,
-        euler=[0, 0, _facing([0, -1])],
-        material="gilt",
-    )
-    w.geom(
-        body,
-        "collision",
-        name="ooi_pulpit_tub",
-        type="cylinder",
-        pos=base + np.array([0, 0, 0.8]),
-        size=[0.8, 0.8],
-    )
-    w.geom(
-        body,
-        "collision",
-        name="ooi_pulpit_canopy",
-        type="cylinder",
-        pos=base + np.array([0, 0, 3.3]),
-        size=[1.05, 0.45],
-    )
-    w.site(body, "ooi_pulpit_target", base + np.array([0, -0.78, 1.2]), [0, -1, 0])
+    pulpit(w, [5.0, NAVE_HALF_WIDTH_M - 0.75, 3.0], [0, -1], spacing_m=0.04)
 
     # Organ loft over the west entrance.
-    body = w.body("ooi_organ_loft")
-    loft, pipes = shapes.organ(9.0, shapes.MEDIUM_M, seed=6)
-    origin = np.array([-NAVE_LENGTH_M / 2, 0.0, 6.0])
-    yaw = _facing([1, 0])
-    w.geom(
-        body,
-        "visual",
-        type="mesh",
-        mesh=w.mesh("organ_loft", loft),
-        pos=origin,
-        euler=[0, 0, yaw],
-        material="stucco",
-    )
-    w.geom(
-        body,
-        "visual",
-        type="mesh",
-        mesh=w.mesh("organ_pipes", pipes),
-        pos=origin,
-        euler=[0, 0, yaw],
-        material="pipe_tin",
-    )
-    w.geom(
-        body,
-        "collision",
-        name="ooi_organ_loft_balcony",
-        type="box",
-        pos=origin + np.array([1.3, 0, 0.2]),
-        size=[1.3, 4.5, 0.6],
-    )
-    w.geom(
-        body,
-        "collision",
-        name="ooi_organ_loft_pipes",
-        type="box",
-        pos=origin + np.array([0.55, 0, 3.2]),
-        size=[0.55, 4.4, 2.4],
-    )
-    w.site(body, "ooi_organ_loft_target", origin + np.array([1.0, 0, 2.6]), [1, 0, 0])
+    organ_loft(w, [-NAVE_LENGTH_M / 2, 0.0, 6.0], width_m=9.0, seed=6)
