@@ -17,6 +17,7 @@ import numpy as np
 
 from lightcrew.controllers.problems import (
     ProblemDefinition,
+    camera_heading_problem,
     follower_position_problem,
     heading_problem,
     leader_position_problem,
@@ -175,6 +176,7 @@ def build_problems(keys: list[tuple[str, int, int, int]]) -> dict[tuple, tuple]:
         "leader_position": leader_position_problem,
         "follower_position": follower_position_problem,
         "heading": lambda n, o, s: heading_problem(n),
+        "camera_heading": lambda n, o, s: camera_heading_problem(n, o),
     }
     missing = {key: builders[key[0]](*key[1:]) for key in keys if key not in _PROBLEM_CACHE}
     if missing:

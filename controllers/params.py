@@ -30,6 +30,8 @@ class MPCParams:
     # Leader (camera) heading problem J_L,2.
     zeta: float = 0.1  # heading tracking
     eta: float = 1.0  # gimbal-rate smoothness
+    pan: float = 10.0  # [G] the view's edge approaches a light at most pan_edge_speed_m_s
+    pan_edge_speed_m_s: float = 0.75  # [G] half the lights' v_max: they can outrun the edge
     # Follower position problem J_j,1.
     vartheta: float = 1.5  # formation tracking
     iota1: float = 0.5  # curvature smoothness
@@ -46,13 +48,13 @@ class MPCParams:
     r_s_m: float = 2.0  # barrier starts acting at this distance, m
     # d_a / d_s are measured from the light's hull (the MPC adds the airframe's hull reach,
     # FormationMPC(hull_reach_m=...)); r_a / r_s from the body origin (r_a must exceed the reach).
-    d_a_m: float = 0.3  # hard minimum hull clearance outside the view pyramid, m
-    d_s_m: float = 1.0  # pyramid barrier starts acting at this hull clearance, m
+    d_a_m: float = 0.6  # hard minimum hull clearance outside the view pyramid, m
+    d_s_m: float = 1.5  # pyramid barrier starts acting at this hull clearance, m
     # Height limits [G]: body origins stay this far (plus the hull reach) inside the interior
     # box's z range (floor / vault), a hard bound on z(k).
     height_margin_m: float = 0.3
     # Input bounds [G] (indoor limits, below the flight controller's).
-    v_min_m_s: float = 0.0  # forward speed
+    v_min_m_s: float = -0.3  # forward speed; < 0: a UAV may back out of a dead end (docs/mpc.md)
     v_max_m_s: float = 1.5
     w_max_m_s: float = 1.0  # |ascent speed|
     curvature_max_1_m: float = 1.5  # |K|
@@ -60,7 +62,7 @@ class MPCParams:
     # Acceleration limits [G] (MRS "slow" preset): |v(k) − v(k−1)|, |w(k) − w(k−1)| ≤ a·Δt with
     # u(0) the measured velocity, and the turning (centripetal) acceleration |K v²|.
     accel_max_m_s2: float = 1.0
-    lateral_accel_max_m_s2: float = 1.0
+    lateral_accel_max_m_s2: float = 2.0
 
     def __post_init__(self) -> None:
         problems = []

@@ -16,11 +16,13 @@ from lightcrew.controllers.arc_model import rollout, rollout_gimbal
 
 @dataclass(frozen=True)
 class UAVState:
-    """A UAV now: position (3,) m, heading of travel θ rad, gimbal yaw φ rad."""
+    """A UAV now: position (3,) m, heading of travel θ rad, gimbal yaw φ rad and, when
+    measured, the world velocity (3,) m/s (a plan then starts from it: u(0), see step.py)."""
 
     position_m: np.ndarray
     heading_rad: float
     gimbal_yaw_rad: float
+    velocity_m_s: np.ndarray | None = None
 
     @property
     def pose(self) -> np.ndarray:

@@ -357,3 +357,49 @@ def heading_problem(horizon_steps: int) -> ProblemDefinition:
         f"heading_n{n}", "heading", n, 0, rate, layout.vector(), layout,
         residuals, ca.SX(0, 1), (), phi, phi0 + ca.cumsum(rate) * step_s,
     )  # fmt: skip
+
+
+def camera_heading_problem(horizon_steps: int, n_others: int) -> ProblemDefinition:
+    """J_L,2 (§4.2) plus a pan-speed term: the view's edge never sweeps over a light faster
+    than the light can fly out of it.
+
+    The paper's camera heading ignores the lights, so a pan to the next OoI (0.5 rad/s: a view
+    edge moving at 2–3 m/s at the lights' distance) can sweep over a light faster than it can
+    escape. The light sees the camera's plan, so it only needs the sweep to be slow enough.
+    Block ``view_pan``: for each light's latest plan point k near or inside the camera's view
+    (signed view distance ``s`` below ``d_s``, fully weighted at ``d_a``), the part of the edge's
+    approach speed ``(s(φ(k−1)) − s(φ(k)))/Δt`` above ``edge_speed`` m/s, weight ``pan``. A
+    barrier on ``s`` would deadlock against a light held at the view's border by its formation
+    target; a speed limit never stops the pan, it only slows it near a light.
+    """
+    n = horizon_steps
+    base = heading_problem(n)
+    layout = base.layout
+    camera = layout.add("camera_position", n, 3)
+    pitch = layout.add("camera_pitch", n)
+    others = layout.add("others", n_others, n, 3)
+    half_h, half_v = layout.add("half_h"), layout.add("half_v")
+    pan, d_s, d_a = layout.add("pan"), layout.add("d_s"), layout.add("d_a")
+    edge_speed = layout.add("edge_speed")
+    step_s = layout.symbols[list(layout.shapes).index("step_s")]
+    phi0 = layout.symbols[list(layout.shapes).index("phi0")]
+    phi = base.state
+    previous = ca.vertcat(phi0, phi[: n - 1])
+    residuals = []
+    for j in range(n_others):
+        for k in range(n):
+            point = others[3 * (n * j + k) : 3 * (n * j + k) + 3]
+            apex = camera[3 * k : 3 * k + 3]
+            s_now = signed_distance_sx(point, apex, phi[k], pitch[k], half_h, half_v)
+            s_before = signed_distance_sx(point, apex, previous[k], pitch[k], half_h, half_v)
+            near = ca.fmin(1.0, ca.fmax(0.0, (d_s - s_now) / (d_s - d_a)))
+            # Padded (absent) teammates sit FAR_AWAY_M off: never near the view.
+            near = ca.if_else(ca.norm_2(point - apex) > FAR_AWAY_M / 10, 0.0, near)
+            excess = ca.fmax(0.0, (s_before - s_now) / step_s - edge_speed)
+            residuals.append(ca.sqrt(pan / n) * near * excess)
+    block = ca.vertcat(*residuals) if residuals else ca.SX(0, 1)
+    return ProblemDefinition(
+        f"camera_heading_n{n}_o{n_others}", "camera_heading", n, n_others, base.x,
+        layout.vector(), layout, {**base.residuals, "view_pan": block}, base.g,
+        base.constraint_names, base.state, base.state_of_inputs,
+    )  # fmt: skip

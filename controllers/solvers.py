@@ -20,7 +20,13 @@ Both return a :class:`RawSolution`; checking the constraints and falling back is
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import io
+import os
+import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import casadi as ca
@@ -36,6 +42,30 @@ QP_OPTIONS = {
 """The QP solvers inside CasADi that suit these ill-conditioned barrier QPs (not OSQP)."""
 GAUSS_NEWTON_REGULARISATION = 1e-8
 """Added to the Gauss-Newton Hessian JᵀJ so every QP is strictly convex."""
+
+
+_LIBC = ctypes.CDLL(None)
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Send file descriptor 1 to /dev/null: qpOASES prints its copyright banner from C++ on
+    every instance it creates (the conic and each new function memory), whatever printLevel.
+    Python's ``sys.stdout`` is swapped too (CasADi may print through it)."""
+    sys.stdout.flush()
+    _LIBC.fflush(None)
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+        # CasADi may also route the C++ output through Python's sys.stdout.
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        # C stdio buffers a pipe's output: flush it into /dev/null before fd 1 comes back.
+        _LIBC.fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 @dataclass(frozen=True)
@@ -168,12 +198,13 @@ class FastSolver:
                 "ubx": ca.fmin(ubx - x, trust),
             }
 
-        qp = ca.conic(
-            f"{problem.name}_qp",
-            qp_solver,
-            {"h": ca.Sparsity.dense(n_x, n_x), "a": gauss_newton_qp(x0)["a"].sparsity()},
-            {"error_on_fail": False, **QP_OPTIONS[qp_solver]},
-        )
+        with quiet_stdout():
+            qp = ca.conic(
+                f"{problem.name}_qp",
+                qp_solver,
+                {"h": ca.Sparsity.dense(n_x, n_x), "a": gauss_newton_qp(x0)["a"].sparsity()},
+                {"error_on_fail": False, **QP_OPTIONS[qp_solver]},
+            )
 
         def fused(count: int) -> _BufferedFunction:
             x, step = x0, x0
@@ -189,17 +220,27 @@ class FastSolver:
         self.step_tolerance = step_tolerance
         self._solve = fused(iterations)
         self._solve_cold = fused(cold_iterations)
+        self._first_calls = {id(self._solve), id(self._solve_cold)}
+
+    def _call(self, function: _BufferedFunction, *args: np.ndarray) -> list[np.ndarray]:
+        """Call a fused function; its first call creates the qpOASES memory (and banner)."""
+        if id(function) not in self._first_calls:
+            return function(*args)
+        with quiet_stdout():
+            result = function(*args)
+        self._first_calls.discard(id(function))
+        return result
 
     def solve(
         self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, cold: bool = False
     ) -> RawSolution:
         """Run the fixed iterations from ``x0``; ``success`` means a finite result."""
         started = time.perf_counter()
-        x, last_step = (self._solve_cold if cold else self._solve)(x0, p, lbx, ubx)
+        x, last_step = self._call(self._solve_cold if cold else self._solve, x0, p, lbx, ubx)
         iterations = self.cold_iterations if cold else self.iterations
         if not cold and last_step[0] > self.step_tolerance:
             # Still moving after the fixed iterations (a transient): continue from there.
-            x, last_step = self._solve_cold(x.copy(), p, lbx, ubx)
+            x, last_step = self._call(self._solve_cold, x.copy(), p, lbx, ubx)
             iterations += self.cold_iterations
         elapsed_ms = (time.perf_counter() - started) * 1e3
         finite = bool(np.all(np.isfinite(x)))

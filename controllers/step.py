@@ -53,8 +53,14 @@ REST_SEED_SPEED_M_S = 0.8
 REST_SEED_MIN_DISTANCE_M = 0.5
 SEED_RETRY_STEPS = 3
 """The seeded solve is tried only when the goal (end of the horizon's target) is this far."""
+SIDESTEP_RAD = math.pi / 2
+"""Extra rest seeds turn this far to either side of the goal's bearing."""
 RELAX_MARGIN_M = 0.05
 MIN_RELAXED_RADIUS_M = 0.1
+EMERGENCY_ACCEL_M_S2 = 3.0
+"""Acceleration limits of a relaxed retry, m/s² (below the flight controller's ~3.4 m/s²)."""
+RELAXED_HULL_MARGIN_M = 0.15
+"""A relaxed r_a never goes below the hull reach plus this margin (the hull stays clear)."""
 LEADER_WEIGHTS = (
     "alpha",
     "beta1",
@@ -88,28 +94,36 @@ class _Solver:
         self._distance_rows = np.flatnonzero((names == "obstacles") | (names == "team"))
         self._view_rows = np.flatnonzero(names == "view")
         self._saved: dict[str, np.ndarray] = {}
+        self.min_relaxed_r_a_m = MIN_RELAXED_RADIUS_M
+        # The view bound as packed (d_a plus the hull reach), NaN for the leader.
+        self._nominal_d_a = float(self.p[self.slices["d_a"]][0]) if "d_a" in self.slices else np.nan
 
     def set(self, name: str, value) -> None:
         self.p[self.slices[name]] = np.ravel(value)
 
     def relax_for(self, x0: np.ndarray, params: MPCParams) -> float:
-        """Lower r_a / d_a for a retry just enough that the warm start is feasible, m.
+        """Relax the hard limits for one retry after a ``fallback_shifted`` solve, m.
 
-        Used only after a solve ended in ``fallback_shifted``. A teammate that moved, a drifting
-        plant or a pyramid that swung over a light can put
-        the warm start inside a hard constraint, which then has no feasible first step. The
-        radius is lowered to the warm start's clearance minus a margin (never below
-        :data:`MIN_RELAXED_RADIUS_M` for r_a); the barrier, still built on r_s / d_s, keeps
-        pushing outward, and the next steps return to the nominal radii. Returns the largest
-        relaxation applied (0 when the warm start was feasible).
+        The acceleration limits (trackability, not safety) open up to
+        :data:`EMERGENCY_ACCEL_M_S2`, so a UAV that overshot its plan towards an obstacle may
+        brake hard. A teammate that moved, a drifting plant or a pyramid that swung over a light
+        can put the warm start inside a hard constraint, which then has no feasible first step:
+        r_a / d_a are lowered to the warm start's clearance minus a margin (r_a never below
+        ``min_relaxed_r_a_m``: the hull reach plus :data:`RELAXED_HULL_MARGIN_M`); the barrier,
+        still built on r_s / d_s, keeps pushing outward, and the next steps return to the
+        nominal limits. Returns the largest radius relaxation (0 when the warm start was
+        feasible).
         """
         if self._distance_rows.size == 0 and self._view_rows.size == 0:
             return 0.0
         _, g = self.checked.functions.evaluate(np.clip(x0, self.lbx, self.ubx), self.p)
         relaxed = 0.0
+        for name in ("accel_max", "lateral_accel_max"):
+            self._saved[name] = self.p[self.slices[name]].copy()
+            self.set(name, max(EMERGENCY_ACCEL_M_S2, float(self._saved[name][0])))
         for name, rows, nominal, floor in (
-            ("r_a", self._distance_rows, params.r_a_m, MIN_RELAXED_RADIUS_M),
-            ("d_a", self._view_rows, params.d_a_m, -np.inf),
+            ("r_a", self._distance_rows, params.r_a_m, self.min_relaxed_r_a_m),
+            ("d_a", self._view_rows, self._nominal_d_a, -np.inf),
         ):
             if rows.size == 0:
                 continue
@@ -153,6 +167,8 @@ class FormationMPC:
         team_slots: int | None = None,
         distance_offsets_m: Sequence[float] | None = None,
         obstacle_slots: int = 4,
+        hull_reach_m: float = 0.0,
+        height_limits_m: tuple[float, float] | None = None,
     ) -> None:
         """``team_slots`` (default: all teammates) fixes the number of other-UAV plans each
         position problem reserves; unused slots are padded far away. ``fast_iterations`` and
@@ -160,7 +176,26 @@ class FormationMPC:
         the (almost linear) heading problems. ``distance_offsets_m`` (one per follower, default 0)
         is added to each light's distance, so two lights with the same role stand on the same
         bearing at different distances. ``obstacle_slots``: how many of the nearest obstacles
-        each position problem sees (every plan is still checked against all of them)."""
+        each position problem sees (every plan is still checked against all of them).
+        ``hull_reach_m``: farthest point of a UAV's collision hull from its body origin, m (the
+        view limits d_a, d_s are hull clearances, so the problem bounds the origin by d + reach;
+        r_a, an origin distance, must exceed it). ``height_limits_m``: the interior's (z_low,
+        z_high), m; body origins are kept ``hull_reach_m + height_margin_m`` inside (None: no
+        height limit)."""
+        if not 0.0 <= hull_reach_m < params.r_a_m:
+            raise ValueError(
+                f"hull_reach_m = {hull_reach_m} must be in [0, r_a_m = {params.r_a_m}): r_a bounds "
+                "the body origin, so it has to leave room for the hull"
+            )
+        self.hull_reach_m = float(hull_reach_m)
+        inset = hull_reach_m + params.height_margin_m
+        if height_limits_m is None:
+            self.height_bounds_m = (-FAR_AWAY_M, FAR_AWAY_M)
+        else:
+            low, high = height_limits_m
+            if not low + inset < high - inset:
+                raise ValueError("height_limits_m leave no room for the hull and height margin")
+            self.height_bounds_m = (float(low + inset), float(high - inset))
         self.params = params
         self.reference = reference
         self.roles = tuple(follower_roles)
@@ -178,6 +213,7 @@ class FormationMPC:
         if slots < len(self.names) - 1:
             raise ValueError("team_slots must be at least the number of teammates")
         keys = [("leader_position", n, slots, obstacle_slots), ("heading", n, 0, 0)]
+        keys.append(("camera_heading", n, slots, 0))
         if self.followers:
             keys.append(("follower_position", n, slots, obstacle_slots))
         self.obstacles = obstacle_slots_for(obstacle_map)
@@ -187,7 +223,7 @@ class FormationMPC:
 
         def checked(key):
             problem, compiled = built[key]
-            heading = key[0] == "heading"
+            heading = key[0] in ("heading", "camera_heading")
             iterations = heading_iterations if heading else fast_iterations
             # DAQP solves the small unconstrained-but-bounded heading QPs 3x faster; qpOASES
             # is faster on the position QPs with their many inequalities.
@@ -202,20 +238,44 @@ class FormationMPC:
                             np.full(n, p.curvature_max_1_m)]),
         )  # fmt: skip
         rate_bounds = (np.full(n, -p.gimbal_rate_max_rad_s), np.full(n, p.gimbal_rate_max_rad_s))
-        radii = {"r_s": p.r_s_m, "r_a": p.r_a_m, "step_s": p.step_s}
+        radii = {
+            "r_s": p.r_s_m,
+            "r_a": p.r_a_m,
+            "step_s": p.step_s,
+            "z_min": self.height_bounds_m[0],
+            "z_max": self.height_bounds_m[1],
+            "accel_max": p.accel_max_m_s2,
+            "lateral_accel_max": p.lateral_accel_max_m_s2,
+        }
         leader_weights = {k: getattr(p, k) for k in LEADER_WEIGHTS}
         self._leader = _Solver(checked(keys[0]), {**leader_weights, **radii}, position_bounds)
         heading_checked = checked(keys[1])
-        self._camera = _Solver(
-            heading_checked, {"track": p.zeta, "smooth": p.eta, "step_s": p.step_s}, rate_bounds
-        )
         half_h, half_v = half_angles_rad(fov_horizontal_deg, aspect)
+        camera_constants = {
+            "track": p.zeta,
+            "smooth": p.eta,
+            "step_s": p.step_s,
+            "pan": p.pan,
+            "half_h": half_h,
+            "half_v": half_v,
+            # Slow the pan near a light (barrier zone of the lights' own view term) ...
+            "d_s": p.d_s_m + hull_reach_m,
+            "d_a": p.d_a_m + hull_reach_m,
+            # ... to an edge speed the light can outrun.
+            "edge_speed": p.pan_edge_speed_m_s,
+        }
+        self._camera = _Solver(checked(keys[2]), camera_constants, rate_bounds)
         follower_weights = {k: getattr(p, k) for k in FOLLOWER_WEIGHTS}
-        view = {"d_s": p.d_s_m, "d_a": p.d_a_m, "half_h": half_h, "half_v": half_v}
+        view = {
+            "d_s": p.d_s_m + hull_reach_m,
+            "d_a": p.d_a_m + hull_reach_m,
+            "half_h": half_h,
+            "half_v": half_v,
+        }
         self._followers: list[_Solver] = []
         self._lights: list[_Solver] = []
         if self.followers:
-            follower_checked = checked(keys[2])
+            follower_checked = checked(keys[3])
             for _ in self.followers:
                 self._followers.append(
                     _Solver(follower_checked, {**follower_weights, **radii, **view},
@@ -225,6 +285,9 @@ class FormationMPC:
                     _Solver(heading_checked, {"track": p.nu, "smooth": p.xi, "step_s": p.step_s},
                             rate_bounds)
                 )  # fmt: skip
+        floor = max(MIN_RELAXED_RADIUS_M, hull_reach_m + RELAXED_HULL_MARGIN_M)
+        for solver in (self._leader, *self._followers):
+            solver.min_relaxed_r_a_m = min(floor, p.r_a_m)
         self._segment_tables()
         self.plans: dict[str, Plan] = {}
         self._seed_wait: dict[str, int] = {}
@@ -305,13 +368,17 @@ class FormationMPC:
         turns = [bearing_error]
         if abs(bearing_error) > math.pi / 2:
             turns.append(bearing_error - math.copysign(math.tau, bearing_error))
+        # Blocked straight ahead (the goal behind an obstacle): also offer a sidestep on each
+        # side, so the solve can go round the obstacle instead of waiting in front of it.
+        turns += [math.remainder(bearing_error + side * SIDESTEP_RAD, math.tau) for side in (-1, 1)]
+        ramp = p.accel_max_m_s2 * p.step_s * np.arange(1, n + 1)
         seeds = []
         for turn in turns:
             curvature = np.zeros(n)
             if p.curvature_max_1_m > 0 and speed > 0:
                 steps = math.ceil(abs(turn) / (p.curvature_max_1_m * speed * p.step_s))
                 curvature[: min(steps, n)] = math.copysign(p.curvature_max_1_m, turn)
-            seeds.append(np.concatenate([np.full(n, speed), np.zeros(n), curvature]))
+            seeds.append(np.concatenate([np.minimum(speed, ramp), np.zeros(n), curvature]))
         return seeds
 
     def _best_of_seeds(
@@ -347,8 +414,16 @@ class FormationMPC:
     ):
         previous = self.plans[name]
         warm = previous.shifted(self.params.applied_steps)
+        state = _reversing_heading(state, previous, warm)
         solver.set("pose0", state.pose)
-        solver.set("u_prev", warm.previous_input)
+        u_prev = self._measured_input(state, warm.previous_input)
+        solver.set("u_prev", u_prev)
+        z_low, z_high = self.height_bounds_m
+        z_now = float(state.position_m[2])
+        # A UAV that drifted past a height bound flies back from where it is (never farther out:
+        # a bound that followed it would ratchet outwards with every overshoot).
+        solver.set("z_min", min(z_low, z_now))
+        solver.set("z_max", max(z_high, z_now))
         solver.set("others", self._others(name))
         near = np.vstack([state.position_m[None], previous.positions_m])
         slots, in_slots = self.obstacles.nearest(near, self.obstacle_slots)
@@ -368,9 +443,8 @@ class FormationMPC:
         relaxed_m = 0.0
         if outcome.status == "fallback_shifted":
             relaxed_m = solver.relax_for(x0, self.params)
-            if relaxed_m > 0.0:
-                retry = self._best_of_seeds(solver, name, x0, state, goal_m)
-                outcome = replace(retry, solve_time_ms=retry.solve_time_ms + outcome.solve_time_ms)
+            retry = self._best_of_seeds(solver, name, x0, state, goal_m)
+            outcome = replace(retry, solve_time_ms=retry.solve_time_ms + outcome.solve_time_ms)
             solver.restore()
         checked.record(outcome.status)
         self._log(solver, x0, outcome)
@@ -385,17 +459,35 @@ class FormationMPC:
             start_gimbal_yaw_rad=float(state.gimbal_yaw_rad),
             inputs=inputs,
             gimbal_rates_rad_s=warm.gimbal_rates_rad_s,
-            previous_input=warm.previous_input,
+            previous_input=u_prev,
             previous_gimbal_rate=warm.previous_gimbal_rate,
             gimbal_pitch_rad=warm.gimbal_pitch_rad,
         )
         return plan, outcome, warm
+
+    def _measured_input(self, state: UAVState, planned: np.ndarray) -> np.ndarray:
+        """u(0) = [v, w, K]: the measured speed along the heading and ascent speed (inside the
+        input bounds) when the state has a velocity, else the input planned before."""
+        if state.velocity_m_s is None:
+            return np.asarray(planned, dtype=float)
+        p = self.params
+        vx, vy, vz = np.asarray(state.velocity_m_s, dtype=float)
+        forward = vx * math.cos(state.heading_rad) + vy * math.sin(state.heading_rad)
+        return np.array(
+            [
+                min(max(forward, p.v_min_m_s), p.v_max_m_s),
+                min(max(vz, -p.w_max_m_s), p.w_max_m_s),
+                float(planned[2]),
+            ]
+        )
 
     def _solve_heading(self, solver: _Solver, plan: Plan, warm: Plan, state: UAVState):
         targets = self.reference.ooi_targets(plan.times_s)
         delta = targets - plan.positions_m
         desired = np.arctan2(delta[:, 1], delta[:, 0])
         pitch = np.arctan2(delta[:, 2], np.hypot(delta[:, 0], delta[:, 1]))
+        if "camera_pitch" in solver.slices:
+            solver.set("camera_pitch", pitch)
         solver.set("phi0", state.gimbal_yaw_rad)
         solver.set("rate_prev", warm.previous_gimbal_rate)
         solver.set("desired_heading", desired)
@@ -419,6 +511,8 @@ class FormationMPC:
             self._leader, LEADER, leader_state, time_s, expert[-1]
         )
         results.append(_result(LEADER, "leader_position", outcome))
+        self._camera.set("camera_position", plan.positions_m)
+        self._camera.set("others", self._others(LEADER))
         plan, outcome = self._solve_heading(self._camera, plan, warm, leader_state)
         results.append(_result(LEADER, "camera_heading", outcome))
         self.plans[LEADER] = plan
@@ -439,6 +533,19 @@ class FormationMPC:
         solver_ms = sum(r.solve_time_ms for r in results)
         total_ms = (time.perf_counter() - started) * 1e3
         return StepResult(time_s, dict(self.plans), tuple(results), solver_ms, total_ms - solver_ms)
+
+
+def _reversing_heading(state: UAVState, previous: Plan, warm: Plan) -> UAVState:
+    """A UAV flying its plan backwards (v < 0, ``v_min_m_s`` < 0) keeps the plan's heading θ.
+
+    A caller that reads θ from the velocity's direction reports the opposite heading while it
+    reverses; the arc model's θ is the heading the plan flies with, so it is restored here."""
+    if previous.inputs[0, 0] >= 0.0:
+        return state
+    planned = float(warm.start_pose[3])
+    if math.cos(state.heading_rad - planned) >= 0.0:
+        return state
+    return replace(state, heading_rad=math.remainder(state.heading_rad + math.pi, math.tau))
 
 
 def _result(uav: str, problem: str, outcome) -> SolveResult:

@@ -78,12 +78,14 @@ def score_run_lighting(
     """Score every segment with recorded states; write contact sheets and the summary plot
     under ``out_dir`` (nothing is written when it is None)."""
     started = time.perf_counter()
-    with LightScorer(mission, scene, settings) as scorer:
-        results = tuple(
-            scorer.score_segment(index, segment_states)
-            for index, segment_states in sorted(states.items())
-            if segment_states
-        )
+    results: tuple[SegmentLighting, ...] = ()
+    if any(states.values()):  # a run stopped before its first scoring instant renders nothing
+        with LightScorer(mission, scene, settings) as scorer:
+            results = tuple(
+                scorer.score_segment(index, segment_states)
+                for index, segment_states in sorted(states.items())
+                if segment_states
+            )
     outputs: list[str] = []
     if out_dir is not None:
         for r in results:

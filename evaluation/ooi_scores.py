@@ -124,10 +124,12 @@ class SegmentLighting:
 
     Exposure (linear level, %), uniformity U0, key/fill ratio (achieved and requested), rim
     index, shadow area (%) and contrast, light angles, drones and lights visible in the frame
-    (pixels, count), drone-cast shadow on the OoI (% of the mask), illuminance (lux) and dose
-    (lux·h) with the mission's limit; side light: grazing angle over the OoI (median, deg, and %
-    of the OoI within 5–15°), falloff along the rake (near/far ratio, exponent), relief scores
-    (raking and frontal). ``quality`` in [0, 1] (``docs/lighting_scores.md``).
+    (pixels, count), the OoI's pixels in the frame (fewest over the frames: 0 = the camera
+    missed it, and the image scores are None), drone-cast shadow on the OoI (% of the mask),
+    illuminance (lux) and dose (lux·h) with the mission's limit; side light: grazing angle over
+    the OoI (median, deg, and % of the OoI within 5–15°), falloff along the rake (near/far
+    ratio, exponent), relief scores (raking and frontal). ``quality`` in [0, 1]
+    (``docs/lighting_scores.md``).
     """
 
     segment_index: int
@@ -151,6 +153,7 @@ class SegmentLighting:
     target_lux: float
     dose_lux_h: float
     dose_limit_lux_h: float | None
+    ooi_in_frame_px: int = 0
     grazing_angle_deg: float = float("nan")
     grazing_in_band_pct: float = float("nan")
     falloff_near_far: float = float("nan")
@@ -191,6 +194,7 @@ class SegmentLighting:
                 }
                 for a in self.light_angles
             ],
+            "ooi_in_frame_px": int(self.ooi_in_frame_px),
             "drone_in_frame_px": int(self.drone_in_frame_px),
             "lights_in_frame": int(self.lights_in_frame),
             "drone_shadow_pct": number(self.drone_shadow_pct),
@@ -322,6 +326,7 @@ class LightScorer:
             "key_fill_ratio": float("nan"),
             "rim_index": float("nan"),
             "drone_shadow_pct": self._drone_shadow_pct(passes, mask),
+            "ooi_px": float(mask.sum()),
         }
         if "key" in roles and "fill" in roles:
             values["key_fill_ratio"] = lm.key_fill_ratio(
@@ -534,6 +539,7 @@ class LightScorer:
             drone_in_frame_px=int(max(f.drone_px for f in frames)),
             lights_in_frame=int(max(f.lights_in_frame for f in frames)),
             drone_shadow_pct=mean["drone_shadow_pct"],
+            ooi_in_frame_px=int(min(f.values["ooi_px"] for f in frames)),
             illuminance_mean_lux=mean["illuminance_mean_lux"],
             target_lux=segment.target_lux,
             dose_lux_h=dose,

@@ -13,7 +13,7 @@ from lightcrew.errors import LightcrewError
 
 # Each module defines ``register(subparsers)``, which adds its parser and sets ``handler``
 # (a callable taking the parsed namespace and returning the exit status).
-COMMAND_MODULES: tuple[str, ...] = ("info", "validate", "preview", "run", "check")
+COMMAND_MODULES: tuple[str, ...] = ("info", "validate", "preview", "run", "check", "batch")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,1 +1,2 @@
-"""Simulation: airframe composition, the loop owner, the Pixhawk-like flight controller, state estimation."""
+"""Simulation: airframe composition, the loop owner, the Pixhawk-like flight controller, state
+estimation, scenes and missions as typed objects."""

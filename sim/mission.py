@@ -14,6 +14,7 @@ is meant to handle (waypoints inside obstacles, jumps) are kept as ``Mission.war
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import mujoco
 
@@ -56,6 +57,7 @@ __all__ = [
     "Segment",
     "load_mission",
     "load_mission_and_scene",
+    "load_mission_table",
 ]
 
 
@@ -70,7 +72,19 @@ def load_mission_and_scene(path: str | Path) -> tuple[Mission, SceneInfo, mujoco
     Raises MissionError (or SceneError for a scene that breaks the convention).
     """
     file = Path(path)
-    root = TableReader(read_toml(file), file, "")
+    return load_mission_table(read_toml(file), file)
+
+
+def load_mission_table(
+    table: dict[str, Any], file: str | Path
+) -> tuple[Mission, SceneInfo, mujoco.MjModel]:
+    """Like :func:`load_mission_and_scene` for an already-parsed TOML ``table``.
+
+    ``file`` is the mission file the table came from: errors name it and relative scene paths
+    resolve against its folder (:mod:`lightcrew.sim.mission_overrides` edits the table first).
+    """
+    file = Path(file)
+    root = TableReader(table, file, "")
     root.check_keys(TOP_LEVEL_KEYS)
     header = root.subtable("mission")
     if not root.has("mission"):

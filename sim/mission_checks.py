@@ -4,8 +4,10 @@ Errors (MissionError): an OoI the scene lacks, a waypoint outside the interior b
 inside an obstacle, too many lights, a planned light dose above its conservation limit.
 Warnings (returned as strings): waypoints inside or within ``r_a_m`` of an obstacle, path legs
 through obstacles, jumps faster than the speed limits, light distances clipped to the
-segment's bounds, planned light positions inside obstacles or outside the interior. The MPC is
-meant to cope with every warning (the paper's expert path was infeasible on purpose).
+segment's bounds or raised by the height offset so far that the planned light gives more than
+half a stop above or below the requested illuminance (:func:`planned_light_illuminance`, the
+formation's own geometry), planned light positions inside obstacles or outside the interior.
+The MPC is meant to cope with every warning (the paper's expert path was infeasible on purpose).
 """
 
 from __future__ import annotations
@@ -268,7 +270,9 @@ def _check_lights(
                 if np.any(off):
                     extreme = np.max if too == "brighter" else np.min
                     warnings.append(
-                        f"segment[{i}]: the planned {role} light gives                         f"{extreme(lux_at_target[off]):.0f} lux at the {segment.ooi!r} target "
+                        f"segment[{i}]: the planned {role} light gives "
+                        f"{'up to' if too == 'brighter' else 'as little as'} "
+                        f"{extreme(lux_at_target[off]):.0f} lux at the {segment.ooi!r} target "
                         f"for {lux:g} lux asked ({formation.intensity_cd:g} cd, light distance "
                         f"{low}-{high} m) at {int(np.sum(off))} of {len(cameras)} filming "
                         f"waypoints (t = {', '.join(f'{t:g}' for t in camera_times[off])} s): "

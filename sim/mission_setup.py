@@ -10,14 +10,17 @@ inside the view: the MPC's view term then moves it out); every UAV hovering, fac
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
+import mujoco
 import numpy as np
 
 from lightcrew.controllers.formation import role_angle_rad
-from lightcrew.controllers.obstacle_map import ConvexObstacle, ObstacleMap
+from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.reference import LightingSegment, MissionReference
 from lightcrew.controllers.step import FormationMPC
 from lightcrew.evaluation.preflight_geometry import planned_frame
+from lightcrew.paths import quadrotor_xml
 from lightcrew.sim.fleet import UavSpec
 from lightcrew.sim.mission import LEADER, Mission
 from lightcrew.sim.scene import SceneInfo
@@ -64,44 +67,35 @@ def mission_reference(mission: Mission, scene: SceneInfo) -> MissionReference:
     )
 
 
-SLAB_HALF_THICKNESS_M = 0.5
-SLAB_MARGIN_M = 5.0
-"""Floor and ceiling slabs overhang the interior box by this much on every side, m."""
+@cache
+def hull_reach_m(variants: tuple[str, ...] = ("camera", "light")) -> float:
+    """Farthest point of the airframes' collision hulls from their body origin, m.
 
-
-def height_limit_slabs(scene: SceneInfo, r_a_m: float) -> tuple[ConvexObstacle, ConvexObstacle]:
-    """The interior box's height limits as two box obstacles (docs/scene_convention.md: the
-    floor and the vault are not obstacles, height limits come from the interior box).
-
-    The floor slab's top lies r_a below the interior's lowest point and the ceiling slab's
-    bottom r_a above its highest, so the MPC's hard constraint (body origins at least r_a from
-    every obstacle) keeps the planned points inside the interior's height range.
+    Read from the bundled quadrotor models (every geom that can collide, as its bounding
+    sphere about the base body's origin): the MPC bounds body origins, so it adds this reach to
+    the view-pyramid and height limits.
     """
-    low, high = np.asarray(scene.interior_min_m, float), np.asarray(scene.interior_max_m, float)
-    centre_xy = (low[:2] + high[:2]) / 2
-    half_xy = (high[:2] - low[:2]) / 2 + SLAB_MARGIN_M
-    slabs = []
-    for name, z in (
-        ("height_limit_floor", low[2] - r_a_m - SLAB_HALF_THICKNESS_M),
-        ("height_limit_ceiling", high[2] + r_a_m + SLAB_HALF_THICKNESS_M),
-    ):
-        slabs.append(
-            ConvexObstacle(
-                name=name,
-                body=f"obstacle_{name}",
-                kind="box",
-                position_m=np.array([*centre_xy, z]),
-                rotation=np.eye(3),
-                size_m=np.array([*half_xy, SLAB_HALF_THICKNESS_M]),
-            )
-        )
-    return slabs[0], slabs[1]
+    reach = 0.0
+    for variant in variants:
+        model = mujoco.MjModel.from_xml_path(str(quadrotor_xml(variant)))
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        base = next(b for b in range(1, model.nbody) if model.body_parentid[b] == 0)
+        for geom in range(model.ngeom):
+            collides = model.geom_contype[geom] or model.geom_conaffinity[geom]
+            if not collides or model.body_rootid[model.geom_bodyid[geom]] != base:
+                continue
+            offset = np.linalg.norm(data.geom_xpos[geom] - data.xpos[base])
+            reach = max(reach, float(offset + model.geom_rbound[geom]))
+    return reach
 
 
 def mpc_obstacle_map(scene_model, scene: SceneInfo, r_a_m: float) -> ObstacleMap:
-    """The scene's obstacles (``ObstacleMap.from_model``) plus :func:`height_limit_slabs`."""
-    scene_map = ObstacleMap.from_model(scene_model)
-    return ObstacleMap.from_obstacles([*scene_map.obstacles, *height_limit_slabs(scene, r_a_m)])
+    """The scene's obstacles (``ObstacleMap.from_model``). Height limits are the MPC's own
+    (``FormationMPC(height_limits_m=...)``, see :func:`build_mpc`); ``scene`` and ``r_a_m`` are
+    kept for the runner's call."""
+    del scene, r_a_m
+    return ObstacleMap.from_model(scene_model)
 
 
 def build_mpc(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> FormationMPC:
@@ -116,6 +110,8 @@ def build_mpc(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> 
         fov_horizontal_deg=formation.fov_horizontal_deg,
         aspect=formation.aspect_ratio,
         geometry=formation.geometry,
+        hull_reach_m=hull_reach_m(),
+        height_limits_m=(float(scene.interior_min_m[2]), float(scene.interior_max_m[2])),
     )
 
 

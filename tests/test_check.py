@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from lightcrew.cli import main
@@ -62,3 +64,24 @@ def test_check_passes_a_clean_short_flight(tmp_path, capsys):
     assert "check: passed" in out
     row = next(line for line in out.splitlines() if line.startswith("ci_short  0"))
     assert row.split()[-1] == "ok"
+    assert row.split()[COLUMNS.index("quality")] == "-"  # not scored by default
+    metrics = json.loads((tmp_path / "ci_short-seed0" / "metrics.json").read_text())
+    assert metrics["lighting_scoring"]["enabled"] is False
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_check_score_adds_the_light_quality_without_changing_the_verdict(tmp_path, capsys):
+    from lightcrew.paths import scenes_dir
+
+    mission = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
+    args = ["--duration", "16", "--score", "--out", str(tmp_path)]
+    status = main(["check", str(mission), *args])
+    out = capsys.readouterr().out
+    assert status == 0, out
+    metrics = json.loads((tmp_path / "ci_short-seed0" / "metrics.json").read_text())
+    assert metrics["lighting_scoring"]["segments_scored"] == [0]
+    row = next(line for line in out.splitlines() if line.startswith("ci_short  0"))
+    quality = metrics["lighting"][0]["quality"]
+    assert row.split()[COLUMNS.index("quality")] == f"{quality:.2f}"
+    assert (tmp_path / "ci_short-seed0" / "lighting" / "segment_00_christ_statue.png").is_file()

@@ -396,6 +396,56 @@ def test_raking_mission_grazes_its_oois_at_5_to_15_degrees() -> None:
             assert 5.0 <= angle <= 15.0, (seg.ooi, float(t), float(angle))
 
 
+def _lux_warnings(mission) -> list[str]:
+    return [w for w in mission.warnings if "lux at the" in w]
+
+
+def test_validator_lux_uses_the_formation_geometry_with_its_height_offset() -> None:
+    """raking.toml holds its light 1.6 m above the target: the validator's illuminance is that
+    of the formation's light position (I·sin(grazing)/r²), on target where the camera films
+    square on; only the transit waypoints of the mosaic segment (the light swings off the wall)
+    are flagged as brighter."""
+    from lightcrew.evaluation.relief import grazing_angle_deg
+    from lightcrew.sim.mission_checks import planned_light_illuminance
+
+    mission, scene, _ = load_mission_and_scene(scenes_dir() / "mosaic_wall/missions/raking.toml")
+    path = mission.path
+    square_on_s = {"mosaic": (10.0, 45.0), "plaster": (78.0, 95.0)}  # the camera's holds
+    for seg in mission.segments:
+        ooi = scene.ooi(seg.ooi)
+        first, last = square_on_s[seg.ooi]
+        holds = path.position_at(path.times_s[(path.times_s >= first) & (path.times_s <= last)])
+        assert len(holds) >= 3
+        lights, lux = planned_light_illuminance(holds, ooi, "side", seg, mission.formation)
+        assert np.allclose(lights[:, 2] - ooi.target_m[2], 1.6)  # the height offset is applied
+        r = np.linalg.norm(lights - ooi.target_m, axis=1)
+        grazing = np.radians(
+            [grazing_angle_deg(p, ooi.target_m[None], ooi.normal)[0] for p in lights]
+        )
+        assert np.allclose(lux, mission.formation.intensity_cd * np.sin(grazing) / r**2)
+        assert np.all(np.abs(np.log2(lux / seg.target_lux)) <= 0.5), (seg.ooi, lux)
+    warnings = _lux_warnings(mission)
+    assert not any(w.startswith("segment[1]") for w in warnings), warnings
+    assert all("brighter" in w and "t = 60, 68 s" in w for w in warnings), warnings
+
+
+def test_validator_warns_when_clipped_lights_miss_the_requested_lux(tmp_path: Path) -> None:
+    near = load_mission(
+        write_mission(tmp_path, edited("light_distance_max_m = 6.0", "light_distance_max_m = 1.6"))
+    )
+    assert any(
+        w.startswith("segment[0]: the planned fill light") and w.endswith("it will be brighter")
+        for w in _lux_warnings(near)
+    ), near.warnings
+    far = load_mission(
+        write_mission(tmp_path, edited("light_distance_min_m = 1.5", "light_distance_min_m = 5.5"))
+    )
+    dimmer = [w for w in _lux_warnings(far) if w.startswith("segment[0]")]
+    assert len(dimmer) == 2 and all(
+        "3 of 3 filming waypoints" in w and w.endswith("dimmer") for w in dimmer
+    )
+
+
 def test_docs_show_every_field() -> None:
     """docs/missions.md's commented example uses every key the loader accepts, and no other."""
     import tomllib

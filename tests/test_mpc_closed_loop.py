@@ -137,7 +137,9 @@ def test_followers_settle_at_their_lighting_angles():
         np.array([[60.0, 0.5, 1.5]]),
         (segment(0, 40, target, [0, -1, 0]), segment(40, 100, target, [0, -1, 0], "side_light")),
     )
-    mpc = make_mpc(reference, roles=("key", "fill"))
+    # The view margins of the first design: the wider defaults (d_a 0.6, d_s 1.5, hull
+    # clearances) push a grazing side light a few degrees off its angle, by design.
+    mpc = make_mpc(reference, roles=("key", "fill"), d_a_m=0.3, d_s_m=1.0)
     states = {"leader": state(60, 0.5, 1.5, 0.0, math.pi / 2),
               "follower_1": state(57, -1.5, 1.5), "follower_2": state(63, -1.5, 1.5)}  # fmt: skip
     results = fly(mpc, states, 160)

@@ -13,6 +13,7 @@ from lightcrew.controllers.mpc_obstacles import ObstacleSlots
 from lightcrew.controllers.obstacle_map import ConvexObstacle, ObstacleMap
 from lightcrew.controllers.problems import (
     FAR_AWAY_M,
+    camera_heading_problem,
     follower_position_problem,
     heading_problem,
     leader_position_problem,
@@ -50,6 +51,7 @@ LEADER_VALUES = {
     "expert_path": [[0.5, 1.0, 1.5], [1.0, 0.0, 3.5]], "ooi_target": [[0.5, 3.0, 1.5]] * 2,
     "alpha": 1.5, "beta1": 0.2, "beta2": 0.2, "beta3": 0.2, "gamma": 0.2, "delta": 0.01,
     "epsilon": 0.1, "epsilon_excess_share": 0.0, "r_s": 2.0, "r_a": 1.0,
+    "z_min": 1.0, "z_max": 2.0, "accel_max": 1.0, "lateral_accel_max": 0.4,
 }  # fmt: skip
 
 
@@ -67,9 +69,31 @@ def test_leader_terms_match_hand_values():
     expected_obstacles = 0.01 / n * (1 * _barrier(d_obstacle[0]) + 2 * _barrier(d_obstacle[1]))
     assert terms["obstacles"] == pytest.approx(expected_obstacles)
     assert terms["ooi_side"] == pytest.approx(0.1 / n * (9.0 + 9.25))
+    names = np.array(problem.constraint_names)
     np.testing.assert_allclose(
-        g, [d_obstacle[0] - 1, d_obstacle[1] - 1, d_team[0] - 1, d_team[1] - 1]
+        g[(names == "obstacles") | (names == "team")],
+        [d_obstacle[0] - 1, d_obstacle[1] - 1, d_team[0] - 1, d_team[1] - 1],
     )
+    # Height: z = 1.5 in [1, 2]. Dynamics (a·Δt = 0.5): v changes 0.5 -> 1 -> 1, w 0.2 -> 0 -> 0,
+    # K = 0 (no turning acceleration, a_lat = 0.4 left on both sides).
+    np.testing.assert_allclose(g[names == "height"], [0.5, 0.5, 0.5, 0.5])
+    np.testing.assert_allclose(
+        g[names == "dynamics"],
+        [0.0, 0.5, 1.0, 0.5, 0.7, 0.5, 0.3, 0.5, 0.4, 0.4, 0.4, 0.4],
+        atol=1e-12,
+    )
+
+
+def test_turning_acceleration_and_height_bounds_are_hard_rows():
+    problem = leader_position_problem(2, 1, 1)
+    # v = 1, K = 0.5 -> K v² = 0.5 > a_lat = 0.4; w = 1 climbs to z = 2.0, 2.5 (z_max 1.9).
+    x = np.array([1.0, 1.0, 1.0, 1.0, 0.5, 0.5])
+    values = {**LEADER_VALUES, "z_max": 1.9, "u_prev": [1.0, 1.0, 0.5]}
+    _, g = _evaluate(problem, x, values)
+    names = np.array(problem.constraint_names)
+    height, dynamics = g[names == "height"], g[names == "dynamics"]
+    np.testing.assert_allclose(height, [1.0, 1.5, 1.9 - 2.0, 1.9 - 2.5])
+    np.testing.assert_allclose(dynamics[-4:], [0.4 - 0.5, 0.4 - 0.5, 0.9, 0.9])
 
 
 def test_leader_ooi_side_excess_reading():
@@ -100,7 +124,8 @@ def test_follower_terms_match_hand_values():
     s = [0.5 * math.cos(math.pi / 4), 1.0 * math.cos(math.pi / 4)]
     expected_view = 0.1 / 2 * sum(((si - 1.0) / (si - 0.3)) ** 2 for si in s)
     assert terms["view"] == pytest.approx(expected_view)
-    np.testing.assert_allclose(g[-2:], [s[0] - 0.3, s[1] - 0.3])
+    names = np.array(problem.constraint_names)
+    np.testing.assert_allclose(g[names == "view"], [s[0] - 0.3, s[1] - 0.3])
 
 
 def test_heading_terms_use_the_shortest_angle():
@@ -113,6 +138,24 @@ def test_heading_terms_use_the_shortest_angle():
     assert terms["heading"] == pytest.approx(0.1 / 2 * sum(e * e for e in errors))
     assert terms["smooth_rate"] == pytest.approx(1.0 / 2 * (0.3**2 + 0.2**2))
     assert g.size == 0
+
+
+def test_camera_pan_barrier_on_the_lights_view_distance():
+    problem = camera_heading_problem(2, 1)
+    half_h, half_v = half_angles_rad(90.0, 4 / 3)
+    values = {"phi0": 0.0, "rate_prev": 0.0, "step_s": 0.5, "desired_heading": [0.0, 0.0],
+              "track": 0.1, "smooth": 1.0, "camera_position": [[0.0, 0.0, 1.0]] * 2,
+              "camera_pitch": [0.0, 0.0], "others": [[2.0, 2.5, 1.0], [0.0, 3.0, 5.0]],
+              "half_h": half_h, "half_v": half_v, "pan": 1.0, "d_s": 1.5, "d_a": 0.5}  # fmt: skip
+    terms, _ = _evaluate(problem, np.zeros(2), values)
+    # k=1: 0.5 m beyond the left side plane along the axis, s = (2.5 − 2)·cos 45° = 0.354 m,
+    # inside d_a (guarded); k=2: 3.2 m above the top plane, free.
+    s_1 = signed_distance([2.0, 2.5, 1.0], np.array([0.0, 0.0, 1.0]), 0.0, 0.0, half_h, half_v)
+    assert s_1 == pytest.approx(0.5 * math.cos(math.pi / 4))
+    expected = avoidance_residual(np.array([s_1]), 1.5, 0.5)[0] ** 2 / 2
+    assert terms["view_pan"] == pytest.approx(expected)
+    far = {**values, "others": [[FAR_AWAY_M] * 3] * 2}
+    assert _evaluate(problem, np.zeros(2), far)[0]["view_pan"] == 0.0
 
 
 def test_avoidance_function_and_its_guard():

@@ -119,6 +119,19 @@ def test_three_point_json_has_the_issue_fields(church) -> None:
     assert entry["illuminance_mean_lux"] > 10.0
 
 
+def test_a_camera_that_misses_its_ooi_scores_no_image_terms(church) -> None:
+    """A closed-loop camera can point away from its OoI: 0 OoI pixels, null image scores."""
+    _, _, scorer, state = church
+    filmed = scorer.score_segment(0, [state]).to_json()
+    assert filmed["ooi_in_frame_px"] > 500
+    camera = state.camera
+    away = replace(camera, forward=-camera.forward)  # turned round: the OoI is behind it
+    missed = scorer.score_segment(0, [replace(state, camera=away)]).to_json()
+    assert missed["ooi_in_frame_px"] == 0
+    assert missed["exposure_mean"] is None and missed["key_fill_ratio"] is None
+    assert missed["quality"] < filmed["quality"]
+
+
 def test_a_drone_in_front_of_the_camera_is_seen_and_its_shadow_counted(church) -> None:
     mission, scene, scorer, state = church
     target = scene.ooi(mission.segments[0].ooi).target_m

@@ -25,5 +25,9 @@ def test_every_bundled_file_type_is_package_data() -> None:
         patterns = SETUPTOOLS["package-data"][package]
         suffixes = {pattern.rsplit(".", 1)[-1] for pattern in patterns}
         for path in folder.rglob("*"):
-            if path.is_file() and path.suffix not in (".py", ".pyc") and "__pycache__" not in path.parts:
+            if (
+                path.is_file()
+                and path.suffix not in (".py", ".pyc")
+                and "__pycache__" not in path.parts
+            ):
                 assert path.suffix.lstrip(".") in suffixes, f"{path} would not be installed"

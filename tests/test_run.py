@@ -1,7 +1,9 @@
-"""`lightcrew run` end to end on the short CI mission: safety, outputs, video, Rerun, determinism.
+"""`lightcrew run` end to end: safety, outputs, video, Rerun, light scores, determinism.
 
 One full ci_short flight with a small, short video and the Rerun recording is shared by the
-output tests (module fixture); the determinism test flies a short stretch twice without video.
+output tests (module fixture; it is scored: three-point lighting on two OoIs); one full
+raking.toml flight without video checks the side-light scores of the closed loop; the
+determinism test flies ci_short's first 16 s (its first scoring instant is 15.4 s) twice.
 """
 
 from __future__ import annotations
@@ -14,14 +16,25 @@ import pandas as pd
 import pytest
 import rerun as rr
 
+from lightcrew.cli import main
+from lightcrew.evaluation.lighting_frames import scoring_times
 from lightcrew.evaluation.metrics_json import without_wall_clock
 from lightcrew.paths import scenes_dir
 from lightcrew.sim.abort import AbortLimits, RunAbortError, check_finite, check_fly_away
-from lightcrew.sim.mission import load_mission_and_scene
+from lightcrew.sim.mission import load_mission, load_mission_and_scene
+from lightcrew.sim.render import RenderBackendError
 from lightcrew.sim.run_config import RunConfig, VideoConfig
 from lightcrew.sim.runner import MissionRun, run_mission
 
 CI_SHORT = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
+RAKING = scenes_dir() / "mosaic_wall" / "missions" / "raking.toml"
+THREE_POINT_FIELDS = (
+    "key_fill_ratio",
+    "exposure_mean",
+    "clipped_pct",
+    "uniformity_u0",
+    "drone_in_frame_px",
+)
 VIDEO = VideoConfig(width=160, height=120, fps=1.0, max_frames=12)
 
 
@@ -99,19 +112,103 @@ def test_rerun_file_loads_back_with_the_logged_entities(flown):
         assert expected in entities, sorted(entities)[:20]
 
 
+def _non_blank_png(path) -> None:
+    image = iio.imread(path)
+    assert image.ndim == 3 and image.shape[0] > 100 and image.std() > 5, path
+
+
 @pytest.mark.slow
-def test_same_seed_gives_the_same_metrics(tmp_path):
+@pytest.mark.render
+def test_ci_short_scores_three_point_lighting_with_sheets_and_a_plot(flown):
+    result, out = flown
+    m = result.metrics
+    assert m["lighting_scoring"]["enabled"] is True
+    assert m["lighting_scoring"]["segments_scored"] == [0, 1]
+    mission = load_mission(CI_SHORT)
+    for index, (entry, segment) in enumerate(zip(m["lighting"], mission.segments, strict=True)):
+        assert entry["segment"] == index and entry["technique"] == "three_point"
+        assert entry["times_s"] == pytest.approx(list(scoring_times(segment)), abs=0.11)
+        assert entry["ooi_in_frame_px"] > 500, entry  # the camera films its OoI
+        for field in THREE_POINT_FIELDS:
+            assert entry[field] is not None, (entry["ooi"], field)
+        assert entry["key_fill_ratio"] > 0 and 0 < entry["exposure_mean"] <= 1
+        assert 0 <= entry["clipped_pct"] <= 100 and 0 < entry["uniformity_u0"] <= 1
+        assert entry["drone_in_frame_px"] == 0  # the check above: no follower in view
+        assert entry["key_fill_ratio_requested"] == 2.0
+        assert 0 <= entry["quality"] <= 1
+        # The flight's 10 Hz geometry stays next to the scores of the same segment.
+        assert set(entry["light_angle_error_deg"]) == {"key", "fill"}
+        sheet = f"lighting/segment_{index:02d}_{entry['ooi']}.png"
+        assert sheet in m["outputs"]
+        _non_blank_png(out / sheet)
+    assert "plots/lighting.png" in m["outputs"]
+    _non_blank_png(out / "plots" / "lighting.png")
+    assert set(m["lighting_dose_by_ooi"]) == {"christ_statue", "pulpit"}
+    assert m["timing"]["lighting_s"] > 0
+    assert m["timing"]["total_s"] >= m["wall_time_s"] + m["timing"]["lighting_s"] - 0.01
+
+
+@pytest.fixture(scope="module")
+def raked(tmp_path_factory):
+    """raking.toml flown in full through the command line, without video (scored)."""
+    out = tmp_path_factory.mktemp("raking")
+    status = main(["run", str(RAKING), "--no-video", "--quiet", "--out", str(out)])
+    return status, json.loads((out / "metrics.json").read_text()), out
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_raking_run_writes_side_light_scores_sheets_and_plot(raked):
+    status, m, out = raked
+    assert status == 0 and m["completed"], m["exit_reason"]
+    assert [e["ooi"] for e in m["lighting"]] == ["mosaic", "plaster"]
+    assert m["lighting_scoring"]["segments_scored"] == [0, 1]
+    for entry in m["lighting"]:
+        assert entry["technique"] == "side_light"
+        relief = entry["relief"]
+        assert set(relief) >= {"precision", "recall", "detected", "truth"}
+        assert relief["truth"] > 0 and relief["detected"] >= 0 and 0 <= relief["recall"] <= 1
+        assert entry["relief_frontal"]["truth"] == relief["truth"]
+        assert 0.0 < entry["grazing_angle_deg"] < 90.0
+        _non_blank_png(out / "lighting" / f"segment_{entry['segment']:02d}_{entry['ooi']}.png")
+    _non_blank_png(out / "plots" / "lighting.png")
+    assert m["lighting_dose_by_ooi"]["plaster"]["dose_limit_lux_h"] == 50.0
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_raking_flight_reveals_the_relief_at_a_grazing_angle(raked):
+    """The closed-loop flight, not only its plan, meets issue 6: relief recall >= 0.9 with no
+    false positive on the mosaic and the plaster, clearly lower under frontal light, the
+    light grazing the target at 5-15 deg."""
+    _, m, _ = raked
+    for entry in m["lighting"]:
+        relief = entry["relief"]
+        assert relief["recall"] >= 0.9 and relief["precision"] == 1.0, (entry["ooi"], relief)
+        assert entry["relief_frontal"]["recall"] <= relief["recall"] - 0.5, entry["ooi"]
+        assert 5.0 <= entry["grazing_angle_deg"] <= 15.0, entry["ooi"]
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_same_seed_gives_the_same_metrics_and_light_scores(tmp_path):
     runs = []
     for k in range(2):
         config = RunConfig(
-            out_dir=tmp_path / f"run{k}", video=None, progress=False, plots=False, duration_s=6.0
+            out_dir=tmp_path / f"run{k}", video=None, progress=False, plots=False, duration_s=16.0
         )
         runs.append(run_mission(CI_SHORT, config).metrics)
     first, second = (
         json.loads((tmp_path / f"run{k}" / "metrics.json").read_text()) for k in range(2)
     )
     assert without_wall_clock(first) == without_wall_clock(second)
-    assert first["wall_time_s"] > 0 and first["sim_time_s"] == pytest.approx(6.0)
+    assert first["wall_time_s"] > 0 and first["sim_time_s"] == pytest.approx(16.0)
+    # The first segment was scored (its instant is 15.4 s), the second not reached.
+    assert first["lighting_scoring"]["segments_scored"] == [0]
+    assert first["lighting"][0]["key_fill_ratio"] is not None
+    assert "key_fill_ratio" not in first["lighting"][1]
+    sheets = [(tmp_path / f"run{k}" / "lighting" / "segment_00_christ_statue.png") for k in (0, 1)]
+    assert np.array_equal(iio.imread(sheets[0]), iio.imread(sheets[1]))
     a = pd.read_parquet(tmp_path / "run0" / "trajectories" / "key.parquet")
     b = pd.read_parquet(tmp_path / "run1" / "trajectories" / "key.parquet")
     pd.testing.assert_frame_equal(a, b)
@@ -132,6 +229,22 @@ def test_ctrl_c_leaves_a_readable_partial_result(tmp_path):
     assert m["partial"] is True and m["completed"] is False
     assert m["sim_time_s"] == pytest.approx(1.5, abs=0.01)
     assert len(pd.read_parquet(tmp_path / "trajectories" / "leader.parquet")) >= 15
+
+
+def test_scoring_without_gl_fails_before_flying_and_no_scoring_flies(tmp_path, monkeypatch):
+    mission, scene, model = load_mission_and_scene(CI_SHORT)
+    monkeypatch.setenv("MUJOCO_GL", "disable")
+    with pytest.raises(RenderBackendError, match="--no-scoring"):
+        MissionRun(mission, scene, model, RunConfig(out_dir=tmp_path, video=None))
+    assert main(["run", str(CI_SHORT), "--no-video", "--out", str(tmp_path / "no_gl")]) == 2
+    assert not (tmp_path / "no_gl" / "metrics.json").exists()  # stopped before flying
+    # Flight metrics only, still without GL: no renderer is made, even past a scoring instant.
+    args = ["--no-video", "--no-scoring", "--quiet", "--duration", "16", "--out", str(tmp_path)]
+    status = main(["run", str(CI_SHORT), *args])
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert status == 0 and m["lighting_scoring"]["enabled"] is False
+    assert "lighting_dose_by_ooi" not in m and "lighting_s" not in m["timing"]
+    assert "key_fill_ratio" not in m["lighting"][0] and not (tmp_path / "lighting").exists()
 
 
 def test_abort_checks_name_the_status():

@@ -1,0 +1,82 @@
+"""``lightcrew batch SPEC.toml --out DIR``: fly a grid of runs headless in worker processes.
+
+Missions × seeds × fault sets × parameter overrides (docs/batch.md). Finished runs are skipped
+on rerun; each run's outputs land in ``DIR/runs/<run_id>/``; ``DIR/results.parquet``,
+``results.csv``, ``summary.json`` and ``plots/`` describe the whole batch. Exit status 0 when
+every run finished (whatever its flight's exit status), 1 when any run failed, 130 on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "batch",
+        help="fly missions x seeds x faults x parameters headless, locally or on Ray",
+        description=(
+            "Fly every run of SPEC (docs/batch.md) headless in worker processes, skipping runs "
+            "already finished in --out, and write results.parquet/.csv, summary.json and plots."
+        ),
+    )
+    parser.add_argument("spec", type=Path, help="batch spec .toml")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (resumable)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes (default: the CPU count; Ray: CPUs for a local ray.init)",
+    )
+    parser.add_argument(
+        "--backend", choices=("local", "ray"), default="local", help="local pool (default) or Ray"
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address (ray start --head prints it; 'auto' finds a local one)",
+    )
+    parser.add_argument(
+        "--only", action="append", default=[], metavar="RUN_ID", help="run just this run id"
+    )
+    parser.add_argument("--list", action="store_true", help="print the run ids and exit")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from lightcrew.errors import InputError
+    from lightcrew.sim.batch_runner import run_batch
+    from lightcrew.sim.batch_spec import load_batch_spec
+
+    spec = load_batch_spec(args.spec)
+    if args.list:
+        for task in spec.tasks:
+            print(task.run_id)
+        return 0
+    if args.out is None:
+        raise InputError(None, "--out", "missing", "give the output folder: --out DIR")
+    if args.address and args.backend != "ray":
+        raise InputError(None, "--address", "only the ray backend takes it", "add --backend ray")
+    workers = args.workers or os.cpu_count() or 1
+    result = run_batch(
+        spec,
+        args.out,
+        workers=workers,
+        backend=args.backend,
+        address=args.address,
+        only=args.only,
+        progress=not args.quiet,
+    )
+    summary = result.summary
+    print(
+        f"batch {spec.name}: {len(result.outcomes)} runs ({result.flown} flown, "
+        f"{result.skipped} already done), {result.failed} failed, "
+        f"{summary.get('completed', 0)} completed, {result.wall_s:.1f} s"
+    )
+    for failure in summary.get("failures", []):
+        print(f"  failed {failure['run_id']}: {failure['error']}")
+    print(f"results: {args.out / 'results.parquet'}, summary: {args.out / 'summary.json'}")
+    return 1 if summary.get("failed") else 0

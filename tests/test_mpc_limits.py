@@ -1,0 +1,109 @@
+"""Safety limits of the MPC: height bounds, acceleration limits from the measured velocity,
+the hull reach in the view bound, dead ends, and a silent qpOASES."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+from mpc_worlds import TEAM_SLOTS, WORLD, fly, segment, state
+
+from lightcrew.controllers.params import MPCParams
+from lightcrew.controllers.plans import UAVState
+from lightcrew.controllers.reference import MissionReference
+from lightcrew.controllers.solvers import quiet_stdout
+from lightcrew.controllers.step import FormationMPC, advance_states
+from lightcrew.sim.mission_setup import hull_reach_m
+
+HEIGHT_LIMITS_M = (0.3, 6.0)
+REACH_M = 0.4
+
+
+def _leader_only(path_m, times_s, ooi_m=(100.0, 20.0, 1.5), **params) -> FormationMPC:
+    reference = MissionReference(
+        np.asarray(times_s, float),
+        np.asarray(path_m, float),
+        (segment(0, 1000, ooi_m, [0, -1, 0]),),
+    )
+    return FormationMPC(
+        MPCParams(**params), WORLD, reference, (), team_slots=TEAM_SLOTS,
+        hull_reach_m=REACH_M, height_limits_m=HEIGHT_LIMITS_M,
+    )  # fmt: skip
+
+
+def test_plans_keep_out_of_the_floor_and_the_vault_by_hull_reach_and_margin():
+    # The expert path dives through the floor, then climbs through the vault.
+    mpc = _leader_only([[100, 0, 2.0], [104, 0, -2.0], [108, 0, 9.0]], [0.0, 8.0, 20.0])
+    low, high = mpc.height_bounds_m
+    assert low == pytest.approx(0.3 + REACH_M + mpc.params.height_margin_m)
+    assert high == pytest.approx(6.0 - REACH_M - mpc.params.height_margin_m)
+    results = fly(mpc, {"leader": state(100, 0, 2.0)}, 50)
+    heights = np.concatenate([r.plans["leader"].positions_m[:, 2] for r in results])
+    assert heights.min() >= low - 1e-6 and heights.max() <= high + 1e-6
+    assert heights.min() < low + 0.05 and heights.max() > high - 0.05  # the bounds were active
+    assert all(r.failures == 0 for r in results)
+
+
+def test_plans_start_from_the_measured_velocity_within_the_acceleration_limits():
+    mpc = _leader_only([[100, 0, 2.0], [130, 0, 2.0]], [0.0, 20.0])
+    a_dt = mpc.params.accel_max_m_s2 * mpc.params.step_s
+    states = {"leader": state(100, 0, 2.0)}
+    mpc.reset(0.0, states)
+    measured = [0.0, 0.2, 1.2, 0.4]
+    for k, speed in enumerate(measured):
+        moving = UAVState(states["leader"].position_m, 0.0, 0.0, np.array([speed, 0.0, 0.0]))
+        result = mpc.step(0.5 * k, {"leader": moving})
+        plan = result.plans["leader"]
+        assert plan.previous_input[0] == pytest.approx(speed)
+        speeds = np.concatenate([[speed], plan.inputs[:, 0]])
+        assert np.all(np.abs(np.diff(speeds)) <= a_dt + 1e-6)
+        turning = np.abs(plan.inputs[:, 2] * plan.inputs[:, 0] ** 2)
+        assert np.all(turning <= mpc.params.lateral_accel_max_m_s2 + 1e-6)
+        states = advance_states(result.plans)
+    # Without a measured velocity, u(0) is the input planned before.
+    result = mpc.step(2.0, states)
+    assert result.plans["leader"].previous_input[0] == pytest.approx(plan.inputs[0, 0])
+
+
+def test_view_bound_is_a_hull_clearance_and_r_a_must_leave_room_for_the_hull():
+    reference = MissionReference(
+        np.array([0.0]),
+        np.array([[100.0, 0.0, 1.5]]),
+        (segment(0, 100, [100, 6, 1.5], [0, -1, 0]),),
+    )
+    mpc = FormationMPC(MPCParams(), WORLD, reference, ("key",), team_slots=TEAM_SLOTS,
+                       hull_reach_m=REACH_M)  # fmt: skip
+    solver = mpc._followers[0]
+    assert solver.p[solver.slices["d_a"]][0] == pytest.approx(MPCParams().d_a_m + REACH_M)
+    assert solver.min_relaxed_r_a_m >= REACH_M
+    with pytest.raises(ValueError, match="hull_reach_m"):
+        FormationMPC(MPCParams(r_a_m=0.35, r_s_m=2.0), WORLD, reference, ("key",),
+                     team_slots=TEAM_SLOTS, hull_reach_m=REACH_M)  # fmt: skip
+
+
+def test_hull_reach_is_read_from_the_airframes():
+    # x500 rotor guards: 0.246 m off the origin horizontally, 0.06 m up, radius 0.165 m.
+    assert 0.38 <= hull_reach_m() <= 0.42
+
+
+def test_leader_facing_a_wall_backs_out_and_turns_round():
+    # Goal (and OoI) straight behind the leader, the pillar 1.3 m ahead: it cannot turn round
+    # forwards without coming within r_a of the pillar.
+    mpc = _leader_only([[10.0, 0.0, 3.0], [4.0, 0.0, 3.0]], [0.0, 1.0], ooi_m=(1.0, 0.0, 3.0))
+    results = fly(mpc, {"leader": state(8.3, 0.0, 3.0, 0.0)}, 40)
+    final = results[-1].plans["leader"].positions_m[-1]
+    assert np.linalg.norm(final[:2] - [4.0, 0.0]) < 0.5
+    assert all(r.failures == 0 for r in results)
+
+
+def test_qpoases_banner_is_silenced(capfd):
+    x = ca.MX.sym("x", 2)
+    with quiet_stdout():
+        qp = ca.conic("banner_check", "qpoases", {"h": ca.Sparsity.dense(2, 2),
+                      "a": ca.Sparsity.dense(1, 2)}, {"printLevel": "none"})  # fmt: skip
+        solve = ca.Function("f", [x], [qp(h=ca.DM.eye(2), g=x, a=ca.DM.ones(1, 2), lba=-1)["x"]])
+        solve(np.ones(2))
+    assert "qpOASES" not in capfd.readouterr().out
+    assert math.isfinite(float(solve(np.ones(2))[0]))  # still solves (banner may print here)
