@@ -10,7 +10,9 @@ and plots; Ray's includes starting and stopping its local cluster.
 
 writes ``{"local_1": {"wall_s", "runs", "runs_per_hour"}, "local_2": {...}, "ray_2": {...},
 "scaling_2_over_1": R, "ray_overhead_s": ..., "ray_overhead_pct": ..., "load_before": ...,
-"machine": ...}``. ``--duration`` flies only the first S simulated seconds of each run.
+"machine": ...}``. ``cores_used`` (local only: the workers' CPU seconds / wall seconds) shows
+how much of the machine the batch got: below the worker count, other processes held the CPUs.
+``--duration`` flies only the first S simulated seconds of each run.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import dataclasses
 import json
 import os
 import platform
+import resource
 import sys
 import tempfile
 import time
@@ -30,10 +33,19 @@ from lightcrew.sim.batch_runner import run_batch
 from lightcrew.sim.batch_spec import load_batch_spec
 
 
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _timed(spec, out: Path, workers: int, backend: str) -> dict:
+    cpu_before = _children_cpu_s()
     started = time.perf_counter()
     result = run_batch(spec, out, workers=workers, backend=backend, progress=False)
     wall_s = time.perf_counter() - started
+    # Pool workers are reaped by the end of run_batch, so their CPU time is counted; Ray's
+    # workers belong to its raylet, not to this process (null).
+    cpu_s = _children_cpu_s() - cpu_before if backend == "local" else None
     runs = len(result.outcomes)
     if result.failed or result.skipped:
         raise RuntimeError(f"{backend}/{workers}: {result.failed} failed, {result.skipped} skipped")
@@ -44,6 +56,8 @@ def _timed(spec, out: Path, workers: int, backend: str) -> dict:
         "wall_s": round(wall_s, 2),
         "runs_per_hour": round(3600.0 * runs / wall_s, 1),
         "mean_task_wall_s": round(sum(o.wall_s for o in result.outcomes) / runs, 2),
+        "workers_cpu_s": None if cpu_s is None else round(cpu_s, 2),
+        "cores_used": None if cpu_s is None else round(cpu_s / wall_s, 2),
     }
 
 

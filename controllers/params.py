@@ -30,8 +30,7 @@ class MPCParams:
     # Leader (camera) heading problem J_L,2.
     zeta: float = 0.1  # heading tracking
     eta: float = 1.0  # gimbal-rate smoothness
-    pan: float = 10.0  # [G] the view's edge approaches a light at most pan_edge_speed_m_s
-    pan_edge_speed_m_s: float = 0.75  # [G] half the lights' v_max: they can outrun the edge
+    pan: float = 1.0  # [G] keep the camera's view from panning onto a light (docs/mpc.md)
     # Follower position problem J_j,1.
     vartheta: float = 1.5  # formation tracking
     iota1: float = 0.5  # curvature smoothness

@@ -288,6 +288,7 @@ def follower_position_problem(
     apex = layout.add("camera_position", n, 3)
     cam_yaw = layout.add("camera_yaw", n)
     cam_pitch = layout.add("camera_pitch", n)
+    cam_yaw_intended = layout.add("camera_yaw_intended", n)
     half_h = layout.add("half_h")
     half_v = layout.add("half_v")
     names_w = ("vartheta", "iota1", "iota2", "iota3", "kappa", "lam", "mu")
@@ -305,6 +306,15 @@ def follower_position_problem(
             for k in range(n)
         )
     )
+    ahead_s = ca.vertcat(
+        *(
+            signed_distance_sx(
+                positions[k], apex[3 * k : 3 * k + 3], cam_yaw_intended[k], cam_pitch[k],
+                half_h, half_v,
+            )
+            for k in range(n)
+        )
+    )  # fmt: skip
     residuals = {
         "formation": ca.sqrt(weights["vartheta"] / n) * (desired - p_stack),
         "smooth_curvature": _diff_residual(weights["iota1"], u_prev[2], curvature, n),
@@ -314,8 +324,15 @@ def follower_position_problem(
         "obstacles": obstacle_res,
         "view": ca.sqrt(weights["mu"] / n)
         * avoidance_residual_sx(view_s, weights["d_s"], weights["d_a"]),
+        # Where the camera would look without the lights (its pan barrier holds it back at a
+        # light in the way): the light clears that view too, so the pan can go on.
+        "view_ahead": ca.sqrt(weights["mu"] / n)
+        * avoidance_residual_sx(ahead_s, weights["d_s"], weights["d_a"]),
     }
     hessian_weights["view"] = avoidance_curvature_weight_sx(view_s, weights["d_s"], weights["d_a"])
+    hessian_weights["view_ahead"] = avoidance_curvature_weight_sx(
+        ahead_s, weights["d_s"], weights["d_a"]
+    )
     step_s = layout.symbols[list(layout.shapes).index("step_s")]
     height_g, dynamics_g = _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n)
     g = ca.vertcat(obstacle_g, team_g, view_s - weights["d_a"], height_g, dynamics_g)
@@ -360,17 +377,15 @@ def heading_problem(horizon_steps: int) -> ProblemDefinition:
 
 
 def camera_heading_problem(horizon_steps: int, n_others: int) -> ProblemDefinition:
-    """J_L,2 (§4.2) plus a pan-speed term: the view's edge never sweeps over a light faster
-    than the light can fly out of it.
+    """J_L,2 (§4.2) plus a pan barrier: the camera does not pan its view onto a light.
 
-    The paper's camera heading ignores the lights, so a pan to the next OoI (0.5 rad/s: a view
-    edge moving at 2–3 m/s at the lights' distance) can sweep over a light faster than it can
-    escape. The light sees the camera's plan, so it only needs the sweep to be slow enough.
-    Block ``view_pan``: for each light's latest plan point k near or inside the camera's view
-    (signed view distance ``s`` below ``d_s``, fully weighted at ``d_a``), the part of the edge's
-    approach speed ``(s(φ(k−1)) − s(φ(k)))/Δt`` above ``edge_speed`` m/s, weight ``pan``. A
-    barrier on ``s`` would deadlock against a light held at the view's border by its formation
-    target; a speed limit never stops the pan, it only slows it near a light.
+    The paper's camera heading ignores the lights, so a pan to the next OoI (0.5 rad/s, a view
+    edge sweeping at 2–3 m/s at the lights' distance) can sweep over a light faster than it can
+    fly out of the view. The added block ``view_pan`` is the avoidance barrier on the signed
+    view-pyramid distance ``s(k)`` of each light's latest plan point k from the camera's view at
+    heading φ(k) (pitch given), from ``d_s`` (the lights' own hard bound: idle while they keep
+    it) down to ``d_a`` (their hull), weight ``pan``. A cost, never a constraint. The lights
+    see where the camera *intends* to look (follower term ``view_ahead``) and clear the way.
     """
     n = horizon_steps
     base = heading_problem(n)
@@ -380,26 +395,21 @@ def camera_heading_problem(horizon_steps: int, n_others: int) -> ProblemDefiniti
     others = layout.add("others", n_others, n, 3)
     half_h, half_v = layout.add("half_h"), layout.add("half_v")
     pan, d_s, d_a = layout.add("pan"), layout.add("d_s"), layout.add("d_a")
-    edge_speed = layout.add("edge_speed")
-    step_s = layout.symbols[list(layout.shapes).index("step_s")]
-    phi0 = layout.symbols[list(layout.shapes).index("phi0")]
     phi = base.state
-    previous = ca.vertcat(phi0, phi[: n - 1])
-    residuals = []
+    residuals, weights = [], []
     for j in range(n_others):
         for k in range(n):
             point = others[3 * (n * j + k) : 3 * (n * j + k) + 3]
             apex = camera[3 * k : 3 * k + 3]
-            s_now = signed_distance_sx(point, apex, phi[k], pitch[k], half_h, half_v)
-            s_before = signed_distance_sx(point, apex, previous[k], pitch[k], half_h, half_v)
-            near = ca.fmin(1.0, ca.fmax(0.0, (d_s - s_now) / (d_s - d_a)))
-            # Padded (absent) teammates sit FAR_AWAY_M off: never near the view.
-            near = ca.if_else(ca.norm_2(point - apex) > FAR_AWAY_M / 10, 0.0, near)
-            excess = ca.fmax(0.0, (s_before - s_now) / step_s - edge_speed)
-            residuals.append(ca.sqrt(pan / n) * near * excess)
+            s = signed_distance_sx(point, apex, phi[k], pitch[k], half_h, half_v)
+            # Padded (absent) teammates sit FAR_AWAY_M off: never in the view.
+            s = ca.if_else(ca.norm_2(point - apex) > FAR_AWAY_M / 10, FAR_AWAY_M, s)
+            residuals.append(ca.sqrt(pan / n) * avoidance_residual_sx(s, d_s, d_a))
+            weights.append(avoidance_curvature_weight_sx(s, d_s, d_a))
     block = ca.vertcat(*residuals) if residuals else ca.SX(0, 1)
+    hessian = {"view_pan": ca.vertcat(*weights)} if weights else {}
     return ProblemDefinition(
         f"camera_heading_n{n}_o{n_others}", "camera_heading", n, n_others, base.x,
         layout.vector(), layout, {**base.residuals, "view_pan": block}, base.g,
-        base.constraint_names, base.state, base.state_of_inputs,
+        base.constraint_names, base.state, base.state_of_inputs, hessian,
     )  # fmt: skip

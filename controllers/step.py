@@ -258,11 +258,9 @@ class FormationMPC:
             "pan": p.pan,
             "half_h": half_h,
             "half_v": half_v,
-            # Slow the pan near a light (barrier zone of the lights' own view term) ...
-            "d_s": p.d_s_m + hull_reach_m,
-            "d_a": p.d_a_m + hull_reach_m,
-            # ... to an edge speed the light can outrun.
-            "edge_speed": p.pan_edge_speed_m_s,
+            # Idle while the lights keep their own hard bound; steep down to their hull.
+            "d_s": p.d_a_m + hull_reach_m,
+            "d_a": hull_reach_m,
         }
         self._camera = _Solver(checked(keys[2]), camera_constants, rate_bounds)
         follower_weights = {k: getattr(p, k) for k in FOLLOWER_WEIGHTS}
@@ -481,7 +479,9 @@ class FormationMPC:
             ]
         )
 
-    def _solve_heading(self, solver: _Solver, plan: Plan, warm: Plan, state: UAVState):
+    def _solve_heading(
+        self, solver: _Solver, plan: Plan, warm: Plan, state: UAVState, log: bool = True
+    ):
         targets = self.reference.ooi_targets(plan.times_s)
         delta = targets - plan.positions_m
         desired = np.arctan2(delta[:, 1], delta[:, 0])
@@ -491,8 +491,11 @@ class FormationMPC:
         solver.set("phi0", state.gimbal_yaw_rad)
         solver.set("rate_prev", warm.previous_gimbal_rate)
         solver.set("desired_heading", desired)
-        outcome = solver.checked.solve(warm.gimbal_rates_rad_s, solver.p, solver.lbx, solver.ubx)
-        self._log(solver, warm.gimbal_rates_rad_s, outcome)
+        outcome = solver.checked.solve(
+            warm.gimbal_rates_rad_s, solver.p, solver.lbx, solver.ubx, record=log
+        )
+        if log:
+            self._log(solver, warm.gimbal_rates_rad_s, outcome)
         return plan.with_gimbal(outcome.x, pitch), outcome
 
     def step(self, time_s: float, states: Mapping[str, UAVState]) -> StepResult:
@@ -513,6 +516,10 @@ class FormationMPC:
         results.append(_result(LEADER, "leader_position", outcome))
         self._camera.set("camera_position", plan.positions_m)
         self._camera.set("others", self._others(LEADER))
+        # Where the camera would look without its pan barrier: shown to the lights.
+        self._camera.set("pan", 0.0)
+        intended, _ = self._solve_heading(self._camera, plan, warm, leader_state, log=False)
+        self._camera.set("pan", p.pan)
         plan, outcome = self._solve_heading(self._camera, plan, warm, leader_state)
         results.append(_result(LEADER, "camera_heading", outcome))
         self.plans[LEADER] = plan
@@ -523,6 +530,7 @@ class FormationMPC:
             solver.set("camera_position", plan.positions_m)
             solver.set("camera_yaw", plan.gimbal_yaw_rad)
             solver.set("camera_pitch", plan.gimbal_pitch_rad)
+            solver.set("camera_yaw_intended", intended.gimbal_yaw_rad)
             f_plan, outcome, f_warm = self._solve_position(
                 solver, name, states[name], time_s, desired[-1]
             )

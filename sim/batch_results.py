@@ -132,6 +132,7 @@ def _group_summary(frame: pd.DataFrame) -> dict[str, Any]:
         "success_rate": float(_success(frame).mean()) if len(frame) else None,
         "exit_status": {str(k): int(v) for k, v in statuses.value_counts().items()},
         "min_clearance_m": distribution(clearance),
+        "min_origin_clearance_m": distribution(finished.get("min_origin_clearance_m", [])),
         "worst_clearance_runs": [
             {"run_id": r["run_id"], "min_clearance_m": r["_c"]}
             for _, r in worst.iterrows()
@@ -180,7 +181,7 @@ def _label(group: Mapping[str, Any]) -> str:
 
 
 def write_plots(frame: pd.DataFrame, summary: Mapping[str, Any], out_dir: Path) -> list[Path]:
-    """plots/success_rates.png, plots/clearances.png, plots/lighting_quality.png."""
+    """plots/success_rates.png, plots/clearances.png, plots/lighting_quality.png (per group)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -209,12 +210,18 @@ def write_plots(frame: pd.DataFrame, summary: Mapping[str, Any], out_dir: Path) 
         part = finished
         for column in GROUP_COLUMNS:
             part = part[part[column] == g[column]]
-        values = _finite(part.get("min_clearance_m", []))
-        ax.scatter([i] * len(values), values, color="tab:blue", zorder=3)
+        for offset, column, color, what in (
+            (-0.1, "min_clearance_m", "tab:blue", "geoms to the scene"),
+            (0.1, "min_origin_clearance_m", "tab:orange", "body origins to the map"),
+        ):
+            values = _finite(part.get(column, []))
+            label = what if i == 0 else None
+            ax.scatter([i + offset] * len(values), values, color=color, zorder=3, label=label)
         r_a = _finite(part.get("r_a_m", []))
         if r_a:
-            ax.hlines(min(r_a), i - 0.4, i + 0.4, color="tab:red", label="r_a" if i == 0 else None)
-    ax.set(xticks=range(len(groups)), ylabel="min clearance to the scene, m")
+            label = "r_a (bounds the origins)" if i == 0 else None
+            ax.hlines(min(r_a), i - 0.4, i + 0.4, color="tab:red", label=label)
+    ax.set(xticks=range(len(groups)), ylabel="min clearance, m")
     ax.set_xticklabels(labels, fontsize=7)
     ax.set_title("worst clearance of each run")
     if ax.get_legend_handles_labels()[0]:
@@ -232,6 +239,8 @@ def write_plots(frame: pd.DataFrame, summary: Mapping[str, Any], out_dir: Path) 
         data.append(_finite(quality[mask]))
     if any(data):
         ax.boxplot([d if d else [np.nan] for d in data], positions=range(len(groups)))
+        for i, values in enumerate(data):
+            ax.scatter([i] * len(values), values, color="tab:blue", s=12, zorder=3)
     else:
         ax.text(0.5, 0.5, "no scored segment", ha="center", transform=ax.transAxes)
     ax.set(xticks=range(len(groups)), ylim=(0, 1), ylabel="mean light quality of a run (0-1)")

@@ -41,7 +41,6 @@ from lightcrew.sim.batch_results import (
 from lightcrew.sim.batch_spec import BatchSpec, RunTask
 from lightcrew.sim.batch_task import (
     FAILED,
-    FAILURE_FILE,
     FINISHED,
     TaskOutcome,
     complete_metrics,
@@ -90,6 +89,7 @@ def _local_outcomes(
                     yield TaskOutcome(task.run_id, FAILED, f"worker: {error!r}", None, 0.0)
     finally:
         if pending:  # interrupted: drop queued runs and stop the workers in flight now
+            # The executor has no public way to stop running tasks: end its processes.
             processes = list(getattr(pool, "_processes", {}).values())
             pool.shutdown(wait=False, cancel_futures=True)
             for process in processes:
@@ -240,16 +240,6 @@ def run_batch(
     return result
 
 
-def _failure_message(runs_dir: Path, run_id: str) -> str | None:
-    import json
-
-    try:
-        with open(run_folder(runs_dir, run_id) / FAILURE_FILE, encoding="utf-8") as stream:
-            return json.load(stream)["error"]
-    except (OSError, ValueError, KeyError):
-        return None
-
-
 def write_outputs(
     spec: BatchSpec, out_dir: Path, tasks: Sequence[RunTask], outcomes: dict[str, TaskOutcome]
 ) -> dict[str, Any]:
@@ -259,10 +249,7 @@ def write_outputs(
         outcome = outcomes.get(task.run_id)
         if outcome is None:
             continue
-        error = outcome.error
-        if outcome.status == FAILED and error is None:
-            error = _failure_message(out_dir / RUNS_FOLDER, task.run_id)
-        rows.append(row(task.spec_columns(), outcome.status, error, outcome.metrics))
+        rows.append(row(task.spec_columns(), outcome.status, outcome.error, outcome.metrics))
     if not rows:
         return {}
     frame = results_frame(rows)

@@ -19,9 +19,11 @@ from typing import Any
 from lightcrew.errors import InputError, MissionError
 from lightcrew.paths import scenes_dir
 from lightcrew.sim.mission_schema import TableReader, read_toml
+from lightcrew.sim.run_config import VideoConfig
 
 TOP_LEVEL_KEYS = ("batch", "grid", "faults", "parameters", "run")
 BATCH_KEYS = ("name", "duration_s", "timeout_s", "video", "scoring", "plots", "trajectory_format")
+VIDEO_KEYS = ("width", "height", "fps", "overview", "max_frames")
 GRID_KEYS = ("missions", "seeds", "faults", "parameters")
 RUN_KEYS = ("mission", "seed", "faults", "parameters", "overrides")
 NO_FAULTS = "none"
@@ -43,14 +45,14 @@ class RunSettings:
     """Settings shared by every run of a batch.
 
     duration_s: fly only this much simulated time, s (None: path end + hold). timeout_s:
-    wall-clock budget per run, s (None: unlimited). video: render preview/overview videos
-    (one GL context per worker process). scoring: render and score the light. plots: per-run
-    plots. trajectory_format: ``parquet`` or ``csv``.
+    wall-clock budget per run, s (None: unlimited). video: the preview/overview videos of each
+    run (None: none; rendered in the worker process, which holds its own GL context). scoring:
+    render and score the light. plots: per-run plots. trajectory_format: ``parquet`` or ``csv``.
     """
 
     duration_s: float | None = None
     timeout_s: float | None = None
-    video: bool = False
+    video: VideoConfig | None = None
     scoring: bool = True
     plots: bool = False
     trajectory_format: str = "parquet"
@@ -175,8 +177,21 @@ def _parameter_sets(root: TableReader) -> dict[str, dict[str, Any]]:
     for name, overrides in table.items():
         if name in sets:
             raise _error(root, f"parameters.{name}", "is a built-in set", "choose another name")
-        sets[name] = dict(overrides)
+        sets[name] = dotted(overrides)
     return sets
+
+
+def dotted(overrides: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested tables as dotted keys: TOML's unquoted ``mpc.alpha = 2`` is ``{"mpc": {"alpha":
+    2}}``, which must set one field like the quoted ``"mpc.alpha" = 2``, not replace ``[mpc]``."""
+    out: dict[str, Any] = {}
+    for key, value in overrides.items():
+        name = f"{prefix}.{key}" if prefix else key
+        if isinstance(value, dict):
+            out.update(dotted(value, name))
+        else:
+            out[name] = value
+    return out
 
 
 def _seeds(reader: TableReader, key: str) -> list[int]:
@@ -191,14 +206,28 @@ def _seeds(reader: TableReader, key: str) -> list[int]:
     return value
 
 
+def _video(batch: TableReader) -> VideoConfig | None:
+    value = batch.table.get("video", False)
+    if isinstance(value, bool):
+        return VideoConfig() if value else None
+    if not isinstance(value, dict):
+        raise _error(batch, "video", "expected true, false or a table", "write video = true")
+    reader = batch.subtable("video")
+    reader.check_keys(VIDEO_KEYS)
+    try:
+        return VideoConfig(**value)
+    except (TypeError, ValueError) as error:
+        raise _error(batch, "video", str(error), "see docs/batch.md, [batch] video") from None
+
+
 def _settings(root: TableReader) -> tuple[str, RunSettings]:
     batch = root.subtable("batch")
     batch.check_keys(BATCH_KEYS)
     name = batch.string("name", default=root.file.stem)
     duration = batch.optional_number("duration_s", positive=True, unit="s")
     timeout = batch.optional_number("timeout_s", positive=True, unit="s")
-    flags = {}
-    for key, default in (("video", False), ("scoring", True), ("plots", False)):
+    flags: dict[str, Any] = {"video": _video(batch)}
+    for key, default in (("scoring", True), ("plots", False)):
         value = batch.table.get(key, default)
         if not isinstance(value, bool):
             raise _error(
@@ -250,6 +279,10 @@ def load_batch_spec(path: str | Path) -> BatchSpec:
     with the loader's error, the others still fly).
     """
     file = Path(path)
+    if not file.is_file():
+        raise BatchSpecError(
+            file, None, "file not found", "give the path of a batch spec .toml (docs/batch.md)"
+        )
     try:
         return _load(file)
     except MissionError as error:  # a TableReader check: same message, the batch's error type
@@ -291,12 +324,15 @@ def _load(file: Path) -> BatchSpec:
         if "mission" not in entry:
             raise _error(reader, "mission", "missing", 'add mission = "path/to/mission.toml"')
         mission = _resolve_mission(reader, "mission", entry["mission"])
-        (seed,) = _seeds(reader, "seed")
-        (fault,) = _names(reader, "faults", [MISSION_FAULTS], fault_sets)[:1]
-        (param,) = _names(reader, "parameters", [DEFAULT_PARAMETERS], parameter_sets)[:1]
+        seed = reader.integer("seed", default=0, minimum=0)
+        fault = reader.string("faults", default=MISSION_FAULTS, choices=tuple(fault_sets))
+        param = reader.string(
+            "parameters", default=DEFAULT_PARAMETERS, choices=tuple(parameter_sets)
+        )
         extra = entry.get("overrides", {})
         if not isinstance(extra, dict):
             raise _error(reader, "overrides", "expected a table", '{ "mpc.alpha" = 2.0 }')
+        extra = dotted(extra)
         rid = run_id(mission, seed, fault, param) + (f"-run{index}" if extra else "")
         tasks.append(
             _task(mission, seed, fault, param, fault_sets, parameter_sets, extra, settings, rid)

@@ -59,13 +59,13 @@ def complete_metrics(folder: Path) -> dict[str, Any] | None:
 
 
 def _run_config(task: RunTask, out_dir: Path) -> RunConfig:
-    from lightcrew.sim.run_config import RunConfig, VideoConfig
+    from lightcrew.sim.run_config import RunConfig
 
     settings = task.settings
     return RunConfig(
         out_dir=out_dir,
         seed=task.seed,
-        video=VideoConfig() if settings.video else None,
+        video=settings.video,
         progress=False,
         plots=settings.plots,
         duration_s=settings.duration_s,

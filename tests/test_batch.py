@@ -126,6 +126,9 @@ def test_bundled_smoke_spec_is_four_runs():
         ('[grid]\nmissions = ["missing.toml"]\n', "grid.missions[0]"),
         ('[grid]\nmissions = ["{m}"]\nseeds = [-1]\n', "grid.seeds"),
         ('[batch]\nvidoe = true\n[grid]\nmissions = ["{m}"]\n', "batch.vidoe"),
+        ('[batch]\nvideo = {{ width = 321 }}\n[grid]\nmissions = ["{m}"]\n', "batch.video"),
+        ('[batch]\nvideo = {{ fsp = 2.0 }}\n[grid]\nmissions = ["{m}"]\n', "batch.video.fsp"),
+        ('[[run]]\nmission = "{m}"\nseed = [1, 2]\n', "run[0].seed"),
     ],
 )
 def test_bad_spec_names_the_field(tmp_path, addition, field):
@@ -280,8 +283,26 @@ def test_documented_example_spec_loads(tmp_path):
     example = text.split("```toml\n", 1)[1].split("```", 1)[0]
     spec = load_batch_spec(_write(tmp_path, example))
     assert len(spec.tasks) == 2 * 3 * 2 * 2 + 1
+    assert spec.settings.video is None and spec.settings.duration_s == 20.0
     fast = spec.task("ci_short-s2-ffill_stop-pfast")
     mission, _, _ = load_mission_with_overrides(fast.mission_path, fast.overrides)
     assert (mission.mpc.alpha, mission.mpc.v_max_m_s, len(mission.faults)) == (2.0, 2.0, 2)
     assert mission.path.segments[0].target_lux == 100.0
     assert spec.tasks[-1].run_id == "side_light-s7-fnone-pfast-run0"
+
+
+def test_unquoted_dotted_keys_set_one_field(tmp_path):
+    text = f"""
+[parameters.p]
+mpc.alpha = 2.0
+formation = {{ intensity_cd = 3000.0 }}
+
+[[run]]
+mission = "{CI_SHORT}"
+parameters = "p"
+"""
+    (task,) = load_batch_spec(_write(tmp_path, text)).tasks
+    assert task.overrides == {"mpc.alpha": 2.0, "formation.intensity_cd": 3000.0}
+    mission, _, _ = load_mission_with_overrides(task.mission_path, task.overrides)
+    assert mission.formation.followers == ("key", "fill")  # the rest of [formation] kept
+    assert (mission.mpc.alpha, mission.formation.intensity_cd) == (2.0, 3000.0)

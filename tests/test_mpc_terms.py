@@ -124,6 +124,10 @@ def test_follower_terms_match_hand_values():
     s = [0.5 * math.cos(math.pi / 4), 1.0 * math.cos(math.pi / 4)]
     expected_view = 0.1 / 2 * sum(((si - 1.0) / (si - 0.3)) ** 2 for si in s)
     assert terms["view"] == pytest.approx(expected_view)
+    # The camera's intended view (here along +x, the points straight ahead) pushes as well.
+    assert terms["view_ahead"] > 100 * terms["view"]
+    same = _evaluate(problem, X_STRAIGHT, {**values, "camera_yaw_intended": [math.pi / 2] * 2})[0]
+    assert same["view_ahead"] == pytest.approx(terms["view"])
     names = np.array(problem.constraint_names)
     np.testing.assert_allclose(g[names == "view"], [s[0] - 0.3, s[1] - 0.3])
 
