@@ -6,7 +6,7 @@ scoring on, no video) is flown from scratch three times into fresh folders: loca
 user waits for: worker start-up (imports, scene compiles), the runs, the results table, summary
 and plots; Ray's includes starting and stopping its local cluster.
 
-    python benchmarks/batch_speed.py --json FILE [--spec SPEC.toml] [--duration S]
+    python benchmarks/batch_speed.py --json FILE [--spec SPEC.toml] [--duration S] [--no-scoring]
 
 writes ``{"local_1": {"wall_s", "runs", "runs_per_hour"}, "local_2": {...}, "ray_2": {...},
 "scaling_2_over_1": R, "ray_overhead_s": ..., "ray_overhead_pct": ..., "load_before": ...,
@@ -66,11 +66,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, required=True, help="write the results here")
     parser.add_argument("--spec", type=Path, default=scenes_dir() / "batches" / "smoke.toml")
     parser.add_argument("--duration", type=float, default=None, help="simulated s per run")
+    parser.add_argument(
+        "--no-scoring", action="store_true", help="fly without light scoring (no GL renders)"
+    )
     args = parser.parse_args(argv)
 
     spec = load_batch_spec(args.spec)
-    if args.duration is not None:
-        settings = dataclasses.replace(spec.settings, duration_s=args.duration)
+    if args.duration is not None or args.no_scoring:
+        settings = dataclasses.replace(
+            spec.settings,
+            duration_s=args.duration or spec.settings.duration_s,
+            scoring=spec.settings.scoring and not args.no_scoring,
+        )
         tasks = tuple(dataclasses.replace(t, settings=settings) for t in spec.tasks)
         spec = dataclasses.replace(spec, settings=settings, tasks=tasks)
     load_before = os.getloadavg()
@@ -85,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         **results,
         "spec": str(args.spec),
         "duration_s": args.duration,
+        "scoring": spec.settings.scoring,
         "scaling_2_over_1": round(
             results["local_2"]["runs_per_hour"] / results["local_1"]["runs_per_hour"], 2
         ),

@@ -180,21 +180,22 @@ class FormationMPC:
         ``hull_reach_m``: farthest point of a UAV's collision hull from its body origin, m (the
         view limits d_a, d_s are hull clearances, so the problem bounds the origin by d + reach;
         r_a, an origin distance, must exceed it). ``height_limits_m``: the interior's (z_low,
-        z_high), m; body origins are kept ``hull_reach_m + height_margin_m`` inside (None: no
-        height limit)."""
+        z_high), m: by the scene convention the interior box bounds UAV body origins (scenes keep
+        it clear of floor and vault by more than the hull's vertical extent), so origins are kept
+        ``height_margin_m`` inside it (None: no height limit)."""
         if not 0.0 <= hull_reach_m < params.r_a_m:
             raise ValueError(
                 f"hull_reach_m = {hull_reach_m} must be in [0, r_a_m = {params.r_a_m}): r_a bounds "
                 "the body origin, so it has to leave room for the hull"
             )
         self.hull_reach_m = float(hull_reach_m)
-        inset = hull_reach_m + params.height_margin_m
+        inset = params.height_margin_m
         if height_limits_m is None:
             self.height_bounds_m = (-FAR_AWAY_M, FAR_AWAY_M)
         else:
             low, high = height_limits_m
             if not low + inset < high - inset:
-                raise ValueError("height_limits_m leave no room for the hull and height margin")
+                raise ValueError("height_limits_m leave no room for the height margin")
             self.height_bounds_m = (float(low + inset), float(high - inset))
         self.params = params
         self.reference = reference

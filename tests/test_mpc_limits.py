@@ -33,12 +33,13 @@ def _leader_only(path_m, times_s, ooi_m=(100.0, 20.0, 1.5), **params) -> Formati
     )  # fmt: skip
 
 
-def test_plans_keep_out_of_the_floor_and_the_vault_by_hull_reach_and_margin():
+def test_plans_keep_inside_the_interior_height_range_by_the_margin():
     # The expert path dives through the floor, then climbs through the vault.
     mpc = _leader_only([[100, 0, 2.0], [104, 0, -2.0], [108, 0, 9.0]], [0.0, 8.0, 20.0])
     low, high = mpc.height_bounds_m
-    assert low == pytest.approx(0.3 + REACH_M + mpc.params.height_margin_m)
-    assert high == pytest.approx(6.0 - REACH_M - mpc.params.height_margin_m)
+    # The interior box bounds body origins (scene convention): only the margin is inset.
+    assert low == pytest.approx(0.3 + mpc.params.height_margin_m)
+    assert high == pytest.approx(6.0 - mpc.params.height_margin_m)
     results = fly(mpc, {"leader": state(100, 0, 2.0)}, 50)
     heights = np.concatenate([r.plans["leader"].positions_m[:, 2] for r in results])
     assert heights.min() >= low - 1e-6 and heights.max() <= high + 1e-6
