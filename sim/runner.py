@@ -221,7 +221,12 @@ class MissionRun:
     def _control(self, sim: Simulation) -> None:
         started = time.perf_counter()
         states = {
-            mpc_name: UAVState(np.array(s.position_m), travel_heading(s), gimbal_world_yaw(s))
+            mpc_name: UAVState(
+                np.array(s.position_m),
+                travel_heading(s),
+                gimbal_world_yaw(s),
+                np.array(s.velocity_m_s),  # plans start from it, within the acceleration limits
+            )
             for mpc_name, s in zip(self.names.mpc, sim.states(), strict=True)
         }
         result = self.mpc.step(sim.time_s, states)
