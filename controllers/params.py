@@ -51,7 +51,7 @@ class MPCParams:
     d_s_m: float = 1.5  # pyramid barrier starts acting at this hull clearance, m
     # Height limits [G]: body origins stay this far (plus the hull reach) inside the interior
     # box's z range (floor / vault), a hard bound on z(k).
-    height_margin_m: float = 0.1
+    height_margin_m: float = 0.3
     # Input bounds [G] (indoor limits, below the flight controller's).
     v_min_m_s: float = -0.3  # forward speed; < 0: a UAV may back out of a dead end (docs/mpc.md)
     v_max_m_s: float = 1.5
