@@ -6,6 +6,7 @@ import argparse
 import importlib
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 
 from lightcrew import __version__
@@ -14,6 +15,12 @@ from lightcrew.errors import LightcrewError
 # Each module defines ``register(subparsers)``, which adds its parser and sets ``handler``
 # (a callable taking the parsed namespace and returning the exit status).
 COMMAND_MODULES: tuple[str, ...] = ("info", "validate", "preview", "run", "check", "batch")
+
+BUG_EXIT_CODE = 3
+"""Exit status of an unexpected exception (a bug, not a bad input: those exit 2)."""
+
+DEBUG_ENV = "LIGHTCREW_DEBUG"
+"""Set to 1 to print the traceback of an unexpected exception."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,7 +47,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args))
     except LightcrewError as error:
-        print(f"lightcrew {args.command}: error: {error}", file=sys.stderr)
+        # One line, whatever the message quotes (MuJoCo's compiler errors span lines).
+        message = " ".join(line.strip() for line in str(error).splitlines() if line.strip())
+        print(f"lightcrew {args.command}: error: {message}", file=sys.stderr)
         return error.exit_code
     except KeyboardInterrupt:
         print(f"lightcrew {args.command}: interrupted", file=sys.stderr)
@@ -49,6 +58,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         # The reader of our stdout went away (`lightcrew validate --json | head`): not an error.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as error:  # last line of defence: a bug, reported briefly
+        # Outputs already written stay (runs write atomically; check prints each row as it
+        # goes); only this command stops. The traceback is for bug reports, on request.
+        message = " ".join(str(error).split())[:300]
+        print(
+            f"lightcrew {args.command}: internal error: {type(error).__name__}: {message}. "
+            f"This is a bug in lightcrew, not in your input: please report it with the command "
+            f"line and its input files"
+            + ("" if _debug() else f" (rerun with {DEBUG_ENV}=1 for the traceback)"),
+            file=sys.stderr,
+        )
+        if _debug():
+            traceback.print_exc()
+        return BUG_EXIT_CODE
+
+
+def _debug() -> bool:
+    return os.environ.get(DEBUG_ENV, "").strip().lower() not in ("", "0", "false", "no")
 
 
 if __name__ == "__main__":

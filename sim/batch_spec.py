@@ -116,12 +116,21 @@ def _error(reader: TableReader, key: str | None, problem: str, fix: str) -> Batc
     return BatchSpecError(error.file, error.field, error.problem, error.fix)
 
 
+def _is_file(path: Path, kind: str = "file") -> bool:
+    """``path.is_file()`` (``is_dir()`` for kind "dir"), False for a name the OS refuses
+    (too long, NUL byte)."""
+    try:
+        return path.is_file() if kind == "file" else path.is_dir()
+    except (OSError, ValueError):
+        return False
+
+
 def _resolve_mission(reader: TableReader, key: str, ref: Any) -> str:
     if not isinstance(ref, str):
         raise _error(reader, key, "expected a mission path string", 'write "path/to/mission.toml"')
     base = reader.file.parent
     for candidate in (base / ref, scenes_dir() / ref):
-        if candidate.is_file():
+        if _is_file(candidate):
             return str(candidate.resolve())
     raise _error(
         reader,
@@ -279,9 +288,10 @@ def load_batch_spec(path: str | Path) -> BatchSpec:
     with the loader's error, the others still fly).
     """
     file = Path(path)
-    if not file.is_file():
+    if not _is_file(file):
+        problem = "is a folder, not a file" if _is_file(file, "dir") else "file not found"
         raise BatchSpecError(
-            file, None, "file not found", "give the path of a batch spec .toml (docs/batch.md)"
+            file, None, problem, "give the path of a batch spec .toml (docs/batch.md)"
         )
     try:
         return _load(file)

@@ -55,6 +55,21 @@ def check_against_scene(
 
     ``hold_s``: hover after the path, during which the last segment's OoI stays lit, s.
     """
+    # Extreme but finite inputs (1e308 cd, 1e-300 lux) may overflow to inf in the warnings'
+    # arithmetic: that only makes a warning read "inf", it must not print numpy's noise.
+    with np.errstate(all="ignore"):
+        return _check_against_scene(root, path, formation, mpc, scene, model, hold_s)
+
+
+def _check_against_scene(
+    root: TableReader,
+    path: ExpertPath,
+    formation: Formation,
+    mpc: MPCParams,
+    scene: SceneInfo,
+    model: mujoco.MjModel,
+    hold_s: float,
+) -> list[str]:
     obstacle_map = ObstacleMap.from_model(model)
     _check_oois(root, path.segments, scene)
     _check_light_count(root, formation, model)

@@ -31,10 +31,19 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise MissionError(
             path, None, "file not found", "give the path of an existing mission .toml file"
         ) from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise MissionError(path, None, f"cannot read the file ({error})", "check it") from None
+    except (OSError, UnicodeDecodeError, ValueError) as error:  # ValueError: a NUL in the path
+        raise MissionError(
+            path, None, f"cannot read the file ({error})", "give a readable UTF-8 .toml file"
+        ) from None
     try:
         return tomllib.loads(text)
+    except RecursionError:
+        raise MissionError(
+            path,
+            None,
+            "TOML nested too deeply to parse",
+            "flatten the arrays/tables (a mission needs at most three levels)",
+        ) from None
     except tomllib.TOMLDecodeError as error:
         message = str(error)
         match = _TOML_POSITION.search(message)
@@ -177,7 +186,13 @@ class TableReader:
             raise self.error(
                 key, f"expected a number, got {_type_name(value)}", "write a number, e.g. 1.5"
             )
-        if not math.isfinite(value):
+        try:
+            finite = math.isfinite(value)
+        except OverflowError:  # an integer too large for a float
+            raise self.error(
+                key, f"is too large ({len(str(value))} digits)", "use a value below 1e300"
+            ) from None
+        if not finite:
             raise self.error(
                 key, f"must be finite, got {value}", "replace nan/inf by a finite number"
             )
@@ -207,7 +222,11 @@ class TableReader:
                 raise self.error(
                     key, f"expected numbers, got {_type_name(item)}", "write e.g. [1.0, 2.0, 3.0]"
                 )
-            if not math.isfinite(item):
+            try:
+                finite = math.isfinite(item)
+            except OverflowError:  # an integer too large for a float
+                finite = False
+            if not finite:
                 raise self.error(
                     key, f"must be finite, got {item}", "replace nan/inf by a finite number"
                 )

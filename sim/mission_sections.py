@@ -68,19 +68,26 @@ FAULT_KEYS = ("kind", "uav", "t_s", "params")
 
 def resolve_scene(header: TableReader, scene_ref: str) -> Path:
     """A scene folder name under scenes/, or a path relative to the mission file."""
-    relative = (header.file.parent / scene_ref).resolve()
-    candidates = [relative, relative / "scene.xml"]
-    if "/" not in scene_ref and not scene_ref.endswith(".xml"):
-        candidates.insert(0, scenes_dir() / scene_ref / "scene.xml")
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
     bundled = sorted(p.parent.name for p in scenes_dir().glob("*/scene.xml"))
-    raise header.error(
-        "scene",
-        f"no scene {scene_ref!r} (looked for {', '.join(str(c) for c in candidates)})",
+    fix = (
         f"use a bundled scene ({', '.join(bundled)}) or a scene.xml path relative to the "
-        "mission file",
+        "mission file"
+    )
+    if "\x00" in scene_ref:
+        raise header.error("scene", f"is not a scene name or path: {scene_ref!r}", fix)
+    try:
+        relative = (header.file.parent / scene_ref).resolve()
+        candidates = [relative, relative / "scene.xml"]
+        if "/" not in scene_ref and not scene_ref.endswith(".xml"):
+            candidates.insert(0, scenes_dir() / scene_ref / "scene.xml")
+        for candidate in candidates:
+            if candidate.is_file():
+                return candidate
+    except (OSError, ValueError, RuntimeError) as error:  # name too long, symlink loop ...
+        shown = scene_ref if len(scene_ref) <= 80 else scene_ref[:80] + "..."
+        raise header.error("scene", f"cannot look up the scene {shown!r} ({error})", fix) from None
+    raise header.error(
+        "scene", f"no scene {scene_ref!r} (looked for {', '.join(str(c) for c in candidates)})", fix
     )
 
 

@@ -102,6 +102,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             None, "--seeds", f"must be >= 1, got {args.seeds}", "use --seeds 1 or more"
         )
+    try:  # refuse bad --timeout/--duration before the first run flies
+        RunConfig(out_dir=args.out, seed=0, timeout_s=args.timeout, duration_s=args.duration)
+    except ValueError as error:
+        raise InputError(
+            None, "--timeout/--duration", str(error), "use positive, finite seconds"
+        ) from None
     missions = [Path(m) for m in args.missions] or [default_mission()]
     rows, failed = [], False
     for mission in missions:
