@@ -108,6 +108,36 @@ def _aabb_gap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum(gap * gap, axis=1))
 
 
+def _aabb_gaps(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean gap between each AABB of a (A, 2, 3) and each of b (B, 2, 3), (A, B), m (0 where
+    they overlap)."""
+    gap = np.maximum(0.0, np.maximum(b[None, :, 0] - a[:, None, 1], a[:, None, 0] - b[None, :, 1]))
+    return np.sqrt(np.sum(gap * gap, axis=2))
+
+
+def _closest(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    gaps: np.ndarray,
+    geoms_a: np.ndarray,
+    geoms_b: np.ndarray,
+    best: float,
+) -> float:
+    """Smallest exact distance between a geom of ``geoms_a`` and one of ``geoms_b``, or ``best``
+    if none is nearer. ``gaps`` (A, B) are their box gaps, lower bounds of the true distances:
+    pairs are queried nearest box first, and only while their gap is below the best so far."""
+    candidates = np.flatnonzero(gaps < best)
+    columns = gaps.shape[1]
+    for flat in candidates[np.argsort(gaps.flat[candidates], kind="stable")]:
+        a, b = divmod(int(flat), columns)
+        if gaps[a, b] >= best:
+            break
+        best = min(
+            best, mujoco.mj_geomDistance(model, data, int(geoms_a[a]), int(geoms_b[b]), best, None)
+        )
+    return best
+
+
 class DistanceProbe:
     """Clearance of each UAV to the static scene and the separation between UAVs, exact.
 
@@ -169,15 +199,10 @@ class DistanceProbe:
         model, cap = self.model, self.cap_m
         count = len(self.uav_geoms)
         out = np.full((count, count), np.inf)
-        boxes = [_world_aabb(model, data, g) for g in self.uav_geoms]
-        hulls = [np.stack([b[:, 0].min(0), b[:, 1].max(0)]) for b in boxes]
-        distance = mujoco.mj_geomDistance
+        geoms = self.uav_geoms
+        boxes = [_world_aabb(model, data, g) for g in geoms]
         for i in range(count):
             for j in range(i + 1, count):
-                best = cap
-                if _aabb_gap(hulls[i], hulls[j][None])[0] < cap:
-                    for a in self.uav_geoms[i]:
-                        for b in self.uav_geoms[j]:
-                            best = min(best, distance(model, data, int(a), int(b), cap, None))
-                out[i, j] = out[j, i] = best
+                gaps = _aabb_gaps(boxes[i], boxes[j])
+                out[i, j] = out[j, i] = _closest(model, data, gaps, geoms[i], geoms[j], cap)
         return out

@@ -25,7 +25,8 @@ def _vec3(name: str, value: object) -> Vec3 | None:
     if value is None:
         return None
     try:
-        x, y, z = (float(v) for v in value)  # type: ignore[union-attr]
+        x, y, z = value  # type: ignore[misc]
+        x, y, z = float(x), float(y), float(z)
     except (TypeError, ValueError) as error:
         raise ValueError(f"{name} must be three numbers or None, got {value!r}") from error
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
