@@ -10,13 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lightcrew.controllers.formation import (
-    desired_light_position,
-    gimbal_angles_to_target,
-    role_light_distance_m,
-)
+from lightcrew.controllers.formation import gimbal_angles_to_target
 from lightcrew.controllers.obstacle_map import ConvexObstacle, ObstacleMap
 from lightcrew.sim.mission import Mission
+from lightcrew.sim.mission_checks import planned_light_illuminance
 from lightcrew.sim.scene import SceneInfo
 
 _RING = 32  # points per circle of a round shape
@@ -117,26 +114,10 @@ def planned_frame(mission: Mission, scene: SceneInfo, t_s: float) -> PlannedFram
     camera = mission.path.position_at(t_s)
     yaw, pitch = gimbal_angles_to_target(camera, ooi.target_m)
     formation = mission.formation
-    lights = []
-    for role in formation.followers:
-        distance = role_light_distance_m(
-            camera,
-            ooi.target_m,
-            ooi.normal,
-            role,
-            segment.technique,
-            formation.intensity_cd,
-            segment.target_lux,
-            segment.light_distance_min_m,
-            segment.light_distance_max_m,
-            segment.key_fill_ratio,
-            formation.geometry,
-        )
-        lights.append(
-            desired_light_position(
-                camera, ooi.target_m, role, segment.technique, distance, formation.geometry
-            )
-        )
+    lights = [
+        planned_light_illuminance(camera[None], ooi, role, segment, formation)[0][0]
+        for role in formation.followers
+    ]
     return PlannedFrame(
         t_s=float(t_s),
         camera_m=camera,
