@@ -224,6 +224,14 @@ def _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n):
     return height, ca.vertcat(*rows)
 
 
+def _named_rows(**blocks: ca.SX) -> tuple[ca.SX, tuple[str, ...]]:
+    """Stack constraint blocks (in keyword order) and name each row after its block."""
+    names: tuple[str, ...] = ()
+    for name, block in blocks.items():
+        names += (name,) * block.numel()
+    return ca.vertcat(*blocks.values()), names
+
+
 def leader_position_problem(
     horizon_steps: int, n_others: int, obstacle_slots: int
 ) -> ProblemDefinition:
@@ -262,13 +270,7 @@ def leader_position_problem(
     }
     step_s = layout.symbols[list(layout.shapes).index("step_s")]
     height_g, dynamics_g = _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n)
-    g = ca.vertcat(obstacle_g, team_g, height_g, dynamics_g)
-    names = (
-        ("obstacles",) * obstacle_g.numel()
-        + ("team",) * team_g.numel()
-        + ("height",) * height_g.numel()
-        + ("dynamics",) * dynamics_g.numel()
-    )
+    g, names = _named_rows(obstacles=obstacle_g, team=team_g, height=height_g, dynamics=dynamics_g)
     return ProblemDefinition(
         f"leader_position_n{n}_o{n_others}_s{obstacle_slots}", "leader_position", n, n_others,
         x, layout.vector(), layout, residuals, g, names, state, rolled, hessian_weights,
@@ -335,13 +337,12 @@ def follower_position_problem(
     )
     step_s = layout.symbols[list(layout.shapes).index("step_s")]
     height_g, dynamics_g = _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n)
-    g = ca.vertcat(obstacle_g, team_g, view_s - weights["d_a"], height_g, dynamics_g)
-    names = (
-        ("obstacles",) * obstacle_g.numel()
-        + ("team",) * team_g.numel()
-        + ("view",) * n
-        + ("height",) * height_g.numel()
-        + ("dynamics",) * dynamics_g.numel()
+    g, names = _named_rows(
+        obstacles=obstacle_g,
+        team=team_g,
+        view=view_s - weights["d_a"],
+        height=height_g,
+        dynamics=dynamics_g,
     )
     return ProblemDefinition(
         f"follower_position_n{n}_o{n_others}_s{obstacle_slots}", "follower_position", n, n_others,

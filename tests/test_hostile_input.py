@@ -28,6 +28,7 @@ from hypothesis import strategies as st
 from lightcrew import cli
 from lightcrew.paths import scenes_dir
 from lightcrew.sim import mission as mission_module
+from lightcrew.sim.mission_sections import FORMATION_KEYS, MISSION_KEYS
 from lightcrew.sim.scene import load_scene
 
 BASE_FILE = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
@@ -224,19 +225,8 @@ def test_mutated_missions_give_clear_errors(
 
 
 MISSION_FIELDS = {
-    "mission": ["name", "scene", "seed", "hold_s"],
-    "formation": [
-        "followers",
-        "intensity_cd",
-        "cutoff_deg",
-        "exponent",
-        "fov_horizontal_deg",
-        "aspect_ratio",
-        "three_point_angle_deg",
-        "side_angle_deg",
-        "back_elevation_deg",
-        "light_height_offset_m",
-    ],
+    "mission": list(MISSION_KEYS),
+    "formation": list(FORMATION_KEYS),
     "limits": ["r_a_m", "r_s_m", "v_max_m_s", "w_max_m_s", "curvature_max_1_m"],
     "mpc": ["horizon_steps", "applied_steps", "step_s", "alpha", "accel_max_m_s2"],
 }
