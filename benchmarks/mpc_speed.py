@@ -18,10 +18,15 @@ folder unless ``--warm-cache``.
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread, as a control loop runs: on the shared 2-core machine OpenBLAS's spinning
+# worker threads doubled the slow-step count (p95) of the tiny (≤ 27×9) array operations.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import json
 import math
-import os
 import platform
 import tempfile
 import time
@@ -54,7 +59,11 @@ def _machine() -> str:
                 break
     except OSError:
         pass
-    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+    return (
+        f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
+        f"load average at start {os.getloadavg()[0]:.2f}"
+    )
 
 
 def _start_states(mpc: FormationMPC, start: np.ndarray, obstacles: ObstacleMap) -> dict:

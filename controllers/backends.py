@@ -74,9 +74,11 @@ class CheckedSolver:
         compiled: dict,
         backend: str,
         counters: SolveCounters,
-        fast_iterations: int = 4,
-        qp_solver: str = "qpoases",
+        fast_iterations: int = 15,
+        qp_solver: str = "daqp",
     ) -> None:
+        """``fast_iterations``: the fast solver's most trust-region SQP iterations (it stops
+        earlier once converged); ``qp_solver``: its QP solver inside CasADi."""
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
         self.problem = problem
@@ -125,11 +127,14 @@ class CheckedSolver:
         ubx: np.ndarray,
         record: bool = True,
         cold: bool = False,
+        fallback: bool = True,
     ) -> CheckedOutcome:
         """Solve from the warm start ``x0`` (the shifted previous plan, also the last resort).
 
         ``record=False`` leaves the counters alone (the caller records the outcome it keeps);
-        ``cold=True`` gives the fast solver more iterations (a seed far from the optimum).
+        ``cold`` is passed to the solver (a seed far from the optimum); ``fallback=False``
+        skips the IPOPT fallback of the fast backend (an optional extra candidate, such as a
+        seed, whose failure only means it is not kept: ``fallback_shifted`` with ``x0``).
         """
         self._record = record
         x0 = np.clip(x0, lbx, ubx)
@@ -137,6 +142,8 @@ class CheckedSolver:
         attempts = [(self.fast, "ok"), (self.ipopt, "fallback_ipopt")] if self.fast else [
             (self.ipopt, "ok")
         ]  # fmt: skip
+        if not fallback:
+            attempts = attempts[:1]
         for solver, status in attempts:
             raw = self._run(solver, x0, p, lbx, ubx, cold)
             if raw is None:

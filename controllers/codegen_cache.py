@@ -1,7 +1,7 @@
 """Compile CasADi functions to C with gcc once, cached on disk by a hash of the generated code.
 
 The cache folder is ``$LIGHTCREW_CACHE_DIR`` or ``~/.cache/lightcrew/mpc``. A cold build of a
-problem takes seconds (``-O0``, see :data:`COMPILE_FLAGS`); every compile is logged and recorded in
+problem takes seconds (``-O1``, see :data:`COMPILE_FLAGS`); every compile is logged and recorded in
 :data:`COMPILE_LOG` so benchmarks and runs can report the first-use cost.
 """
 
@@ -20,10 +20,10 @@ import casadi as ca
 
 LOGGER = logging.getLogger(__name__)
 COMPILER = "gcc"
-# -O0: the linearisation is straight-line code (no loops), which gcc barely speeds up at higher
-# levels (measured 13 µs per call at -O0, 19 µs at -O1, 12 µs at -O2) while -O0 compiles a
-# position problem in ~2 s instead of 7-9 s.
-COMPILE_FLAGS = ("-O0", "-fPIC", "-shared")
+# -O1: the linearisation of the current problems (straight-line code) runs 3x faster than at
+# -O0 (follower, 2 teammates: 14 µs per call vs 43 µs; -O2 12 µs) and it is called once per
+# SQP iteration; a cold compile takes ~4 s per 3-UAV position problem instead of 1.7 s (-O2 7 s).
+COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
 
 
 @dataclass(frozen=True)

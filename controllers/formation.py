@@ -23,7 +23,9 @@ Roles per technique:
 Light distance follows from the requested illuminance of a point source,
 ``d = sqrt(I · cos(incidence) / E)`` (:func:`lightcrew.sim.photometry.distance_for_illuminance`,
 the renderer's inverse-square model), clipped to the mission's ``[min, max]``. The fill light
-gets ``E / key_fill_ratio``.
+gets ``E / key_fill_ratio``. ``I`` is the mission's ``intensity_cd``: each light's maximum; in
+flight :mod:`lightcrew.sim.light_dimmer` sets each light's intensity from where it actually is, so
+that the planned illuminance (and the key:fill ratio) holds where the flown distance drifts.
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+MAX_HORIZON_STEPS = 200
+"""Longest horizon accepted: each horizon compiles its own solvers (seconds per 10 steps)."""
+
 
 @dataclass(frozen=True)
 class MPCParams:
@@ -49,6 +52,10 @@ class MPCParams:
     # FormationMPC(hull_reach_m=...)); r_a / r_s from the body origin (r_a must exceed the reach).
     d_a_m: float = 0.6  # hard minimum hull clearance outside the view pyramid, m
     d_s_m: float = 1.5  # pyramid barrier starts acting at this hull clearance, m
+    # The pyramid the lights keep out of is the camera's real FOV widened by this pointing
+    # margin on every side [G]: the real view also turns with the camera's gimbal-yaw lag and
+    # the airframe's roll, which the 2-axis gimbal does not take out (docs/mpc.md).
+    view_margin_deg: float = 4.0
     # Height limits [G]: body origins stay this far (plus the hull reach) inside the interior
     # box's z range (floor / vault), a hard bound on z(k).
     height_margin_m: float = 0.3
@@ -65,8 +72,8 @@ class MPCParams:
 
     def __post_init__(self) -> None:
         problems = []
-        if self.horizon_steps < 2:
-            problems.append("horizon_steps must be >= 2")
+        if not 2 <= self.horizon_steps <= MAX_HORIZON_STEPS:
+            problems.append(f"horizon_steps must be in [2, {MAX_HORIZON_STEPS}]")
         if not 1 <= self.applied_steps < self.horizon_steps:
             problems.append("applied_steps must be in [1, horizon_steps)")
         for f in fields(self):
@@ -79,6 +86,8 @@ class MPCParams:
             problems.append("step_s must be > 0")
         if not self.r_a_m < self.r_s_m:
             problems.append("r_a_m must be smaller than r_s_m")
+        if not 0.0 <= self.view_margin_deg < 30.0:
+            problems.append("view_margin_deg must be in [0, 30)")
         if not self.d_a_m < self.d_s_m:
             problems.append("d_a_m must be smaller than d_s_m")
         if not 0.0 <= self.epsilon_excess_share <= 1.0:

@@ -96,6 +96,10 @@ class ProblemDefinition:
     state_of_inputs: ca.SX
     # Per residual block, the generalised Gauss-Newton Hessian weights (blocks not listed: 1).
     hessian_weights: dict[str, ca.SX] = field(default_factory=dict)
+    # The same feasible set as g ≥ 0 in fewer, two-sided rows ``lower ≤ h ≤ upper`` (in the
+    # state symbol) for the fast solver's QPs: the nearest teammate and obstacle slot per point
+    # (min over the rows of g), height and acceleration limits as one row each. None: g ≥ 0.
+    qp_rows: tuple[ca.SX, ca.SX, ca.SX] | None = None
 
     @property
     def n_x(self) -> int:
@@ -137,6 +141,13 @@ class ProblemDefinition:
         """Constraints g(x, p) ≥ 0 as a function of (x, p)."""
         return self.in_inputs(self.g)
 
+    def compact_rows(self) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """(h, lower, upper), in the state symbol: ``lower ≤ h ≤ upper`` holds exactly where
+        g ≥ 0 does (:attr:`qp_rows`, else h = g with bounds [0, ∞))."""
+        if self.qp_rows is not None:
+            return self.qp_rows
+        return self.g, ca.SX.zeros(self.n_g), ca.inf * ca.SX.ones(self.n_g)
+
 
 def _diff_residual(weight: ca.SX, previous: ca.SX, values: ca.SX, n: int) -> ca.SX:
     """sqrt(weight/N)·(u(k−1) − u(k)), k = 1..N, with u(0) = ``previous``."""
@@ -170,6 +181,8 @@ def _team_and_obstacles(
 ):
     team_res, team_g, obstacle_res, obstacle_g = [], [], [], []
     team_w, obstacle_w = [], []
+    nearest_team: list[list[ca.SX]] = [[] for _ in range(n)]
+    nearest_obstacle = []
     for j in range(n_others):
         plan = others[3 * n * j : 3 * n * (j + 1)]
         for k in range(n):
@@ -177,6 +190,7 @@ def _team_and_obstacles(
             team_res.append(ca.sqrt(team_weight / n) * avoidance_residual_sx(d, r_s, r_a))
             team_w.append(avoidance_curvature_weight_sx(d, r_s, r_a))
             team_g.append(d - r_a)
+            nearest_team[k].append(d)
     for k in range(n):
         if slots == 0:
             continue
@@ -192,13 +206,18 @@ def _team_and_obstacles(
         )
         obstacle_w.append(avoidance_curvature_weight_sx(d_min, r_s, r_a))
         obstacle_g.append(d_all - r_a)
+        nearest_obstacle.append(d_min)
     weights = {"team": ca.vertcat(*team_w), "obstacles": ca.vertcat(*obstacle_w)}
+    # Compact rows: distance to the nearest obstacle slot and teammate per point, ≥ r_a.
+    nearest = ca.vertcat(*nearest_obstacle, *(ca.mmin(ca.vertcat(*d)) for d in nearest_team if d))
+    compact = (nearest, r_a * ca.SX.ones(nearest.numel()), ca.inf * ca.SX.ones(nearest.numel()))
     return (
         ca.vertcat(*team_res),
         ca.vertcat(*team_g),
         ca.vertcat(*obstacle_res),
         ca.vertcat(*obstacle_g),
         weights,
+        compact,
     )
 
 
@@ -208,20 +227,29 @@ def _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n):
     Height: ``z(k) − z_min ≥ 0`` and ``z_max − z(k) ≥ 0`` (body origins; the caller puts the
     hull reach and a margin into the bounds). Dynamics: ``a·Δt ∓ (u(k) − u(k−1)) ≥ 0`` for the
     forward and the ascent speed, k = 1..N with u(0) the measured velocity, and the turning
-    acceleration ``a_lat ∓ K(k)·v(k)² ≥ 0``.
+    acceleration ``a_lat ∓ K(k)·v(k)² ≥ 0``. Also returns the same limits as compact rows
+    (h, lower, upper): z, the speed changes and K·v², each between its two bounds.
     """
     z_min, z_max = layout.add("z_min"), layout.add("z_max")
     accel = layout.add("accel_max")
     lateral = layout.add("lateral_accel_max")
     z = ca.vertcat(*(position[2] for position in positions))
     height = ca.vertcat(z - z_min, z_max - z)
-    rows = []
+    rows, changes = [], []
     for previous, values in ((u_prev[0], v), (u_prev[1], w)):
         change = values - ca.vertcat(previous, values[: n - 1])
         rows += [accel * step_s - change, accel * step_s + change]
+        changes.append(change)
     turning = curvature * v * v
     rows += [lateral - turning, lateral + turning]
-    return height, ca.vertcat(*rows)
+    # The same limits as two-sided rows (one per quantity) for the fast solver's QPs.
+    ones = ca.SX.ones(n)
+    compact = (
+        ca.vertcat(z, *changes, turning),
+        ca.vertcat(z_min * ones, -accel * step_s * ones, -accel * step_s * ones, -lateral * ones),
+        ca.vertcat(z_max * ones, accel * step_s * ones, accel * step_s * ones, lateral * ones),
+    )
+    return height, ca.vertcat(*rows), compact
 
 
 def _named_rows(**blocks: ca.SX) -> tuple[ca.SX, tuple[str, ...]]:
@@ -230,6 +258,11 @@ def _named_rows(**blocks: ca.SX) -> tuple[ca.SX, tuple[str, ...]]:
     for name, block in blocks.items():
         names += (name,) * block.numel()
     return ca.vertcat(*blocks.values()), names
+
+
+def _stack_rows(*blocks: tuple[ca.SX, ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Stack (h, lower, upper) row blocks."""
+    return tuple(ca.vertcat(*parts) for parts in zip(*blocks, strict=True))  # type: ignore[return-value]
 
 
 def leader_position_problem(
@@ -255,7 +288,7 @@ def leader_position_problem(
     share = weights["epsilon_excess_share"]
     literal = ca.sqrt((1.0 - share) * weights["epsilon"] / n) * (ooi - p_stack)
     excess_residual = ca.sqrt(share * weights["epsilon"] / n) * ca.vertcat(*excess)
-    team_res, team_g, obstacle_res, obstacle_g, hessian_weights = _team_and_obstacles(
+    team_res, team_g, obstacle_res, obstacle_g, hessian_weights, near = _team_and_obstacles(
         layout, positions, others, n, n_others, obstacle_slots,
         weights["gamma"], weights["delta"], weights["r_s"], weights["r_a"],
     )  # fmt: skip
@@ -269,11 +302,14 @@ def leader_position_problem(
         "ooi_side": ca.vertcat(literal, excess_residual),
     }
     step_s = layout.symbols[list(layout.shapes).index("step_s")]
-    height_g, dynamics_g = _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n)
+    height_g, dynamics_g, motion = _motion_limits(
+        layout, positions, u_prev, step_s, v, w, curvature, n
+    )
     g, names = _named_rows(obstacles=obstacle_g, team=team_g, height=height_g, dynamics=dynamics_g)
     return ProblemDefinition(
         f"leader_position_n{n}_o{n_others}_s{obstacle_slots}", "leader_position", n, n_others,
         x, layout.vector(), layout, residuals, g, names, state, rolled, hessian_weights,
+        _stack_rows(near, motion),
     )  # fmt: skip
 
 
@@ -296,7 +332,7 @@ def follower_position_problem(
     names_w = ("vartheta", "iota1", "iota2", "iota3", "kappa", "lam", "mu")
     weights = {name: layout.add(name) for name in (*names_w, "r_s", "r_a", "d_s", "d_a")}
     p_stack = state
-    team_res, team_g, obstacle_res, obstacle_g, hessian_weights = _team_and_obstacles(
+    team_res, team_g, obstacle_res, obstacle_g, hessian_weights, near = _team_and_obstacles(
         layout, positions, others, n, n_others, obstacle_slots,
         weights["kappa"], weights["lam"], weights["r_s"], weights["r_a"],
     )  # fmt: skip
@@ -336,7 +372,9 @@ def follower_position_problem(
         ahead_s, weights["d_s"], weights["d_a"]
     )
     step_s = layout.symbols[list(layout.shapes).index("step_s")]
-    height_g, dynamics_g = _motion_limits(layout, positions, u_prev, step_s, v, w, curvature, n)
+    height_g, dynamics_g, motion = _motion_limits(
+        layout, positions, u_prev, step_s, v, w, curvature, n
+    )
     g, names = _named_rows(
         obstacles=obstacle_g,
         team=team_g,
@@ -344,9 +382,11 @@ def follower_position_problem(
         height=height_g,
         dynamics=dynamics_g,
     )
+    view_rows = (view_s, weights["d_a"] * ca.SX.ones(n), ca.inf * ca.SX.ones(n))
     return ProblemDefinition(
         f"follower_position_n{n}_o{n_others}_s{obstacle_slots}", "follower_position", n, n_others,
         x, layout.vector(), layout, residuals, g, names, state, rolled, hessian_weights,
+        _stack_rows(near, view_rows, motion),
     )  # fmt: skip
 
 

@@ -5,14 +5,16 @@ re-called with a parameter vector, an initial guess (the shifted previous plan) 
 
 * :class:`IpoptSolver` — ``nlpsol`` + IPOPT on the SX problem (exact Hessian), solved to a tight
   tolerance: the converged reference.
-* :class:`FastSolver` — a fixed number (default 3) of generalised Gauss-Newton SQP iterations
-  (JᵀWJ, W restoring the barriers' exact curvature, see ``avoidance.py``) fused into one
-  CasADi function: the residual/constraint linearisation is generated as C and compiled with
-  gcc (cached, :mod:`lightcrew.controllers.codegen_cache`), each QP is solved by qpOASES, and the
-  whole thing is called through ``Function.buffer()`` (no per-call marshalling). Jacobians are
-  condensed through the rolled-out positions ``s``, ``J = ∂r/∂x + ∂r/∂s · ds/dx`` (sparse
-  products in the generated code, far smaller than differentiating through the rollout), and
-  the compiled function returns the QP data JᵀWJ, Jᵀr, ∂g/∂x, g directly.
+* :class:`FastSolver` — generalised Gauss-Newton SQP (JᵀWJ, W restoring the barriers' exact
+  curvature, see ``avoidance.py``) with a box trust region, an l1-merit acceptance test and an
+  early stop, fused into one CasADi function called through ``Function.buffer()`` (no per-call
+  marshalling; finished iterations are skipped by ``Function.conditional``). The residual and
+  constraint linearisation is generated as C and compiled with gcc (cached,
+  :mod:`lightcrew.controllers.codegen_cache`); each QP is solved by DAQP (or qpOASES) on the
+  problem's compact rows ``lower ≤ h ≤ upper``. Jacobians are condensed through the
+  rolled-out positions ``s``, ``J = ∂r/∂x + ∂r/∂s · ds/dx`` (sparse products in the generated
+  code, far smaller than differentiating through the rollout), and the compiled function
+  returns the QP data JᵀWJ, Jᵀr, ∂h/∂x, the row gaps and the cost directly.
 
 Both return a :class:`RawSolution`; checking the constraints and falling back is the job of
 :class:`lightcrew.controllers.backends.CheckedBackend`.
@@ -120,7 +122,10 @@ class ProblemFunctions:
 def _linearisation_functions(problem: ProblemDefinition) -> list[ca.Function]:
     """SX functions to compile: the condensed pieces of the linearisation, and the evaluation."""
     x, p, s = problem.x, problem.p, problem.state
-    r, g = problem.residual_vector(), problem.g
+    r = problem.residual_vector()
+    # The QPs see the compact rows lower ≤ h ≤ upper (same feasible set as g ≥ 0, a third of
+    # the rows: DAQP's work grows with the row count); the post-solve check uses every g row.
+    g, lower, upper = problem.compact_rows()
     pieces = ca.Function("pieces", [x, s, p], [r, ca.jacobian(r, x), ca.jacobian(r, s), g,
                          ca.jacobian(g, x), ca.jacobian(g, s)])  # fmt: skip
     rollout = ca.Function("rollout", [x, p], [problem.state_of_inputs,
@@ -132,11 +137,14 @@ def _linearisation_functions(problem: ProblemDefinition) -> list[ca.Function]:
     jr = jr_x + ca.mtimes(jr_s, state_jacobian)
     hessian = ca.mtimes(jr.T, ca.mtimes(ca.diag(weights), jr))
     hessian = ca.densify(hessian) + GAUSS_NEWTON_REGULARISATION * ca.DM.eye(problem.n_x)
+    lower, upper = (ca.substitute(bound, s, state) for bound in (lower, upper))
     outputs = [
         hessian,
         ca.mtimes(jr.T, r_value),
         jg_x + ca.mtimes(jg_s, state_jacobian),
-        g_value,
+        lower - g_value,
+        upper - g_value,
+        ca.sumsqr(r_value),
     ]
     linearise = ca.Function(f"{problem.name}_linearise", [x, p], outputs, {"cse": True})
     evaluate = ca.Function(
@@ -157,94 +165,158 @@ def compile_problems(problems: list[ProblemDefinition]) -> dict[str, dict[str, c
 
 
 class FastSolver:
-    """Fixed-iteration Gauss-Newton SQP with qpOASES QPs, fused and called through a buffer."""
+    """Trust-region generalised Gauss-Newton SQP, stopped early, fused into one CasADi call.
+
+    Each iteration solves the Gauss-Newton QP (qpOASES or DAQP) inside a box trust region
+    (a share ``radius`` of each input's range), linearises at the candidate and accepts it
+    when the l1 merit ``J + penalty·Σ max(0, −g)`` falls by at least a tenth of what the QP
+    model predicted; the radius shrinks on a poor step and grows on a good full step. It stops
+    when an accepted step predicts less than ``tolerance``·max(J, ``cost_floor``) of further
+    decrease or moves no input by more than ``step_tolerance`` of its range, or after
+    ``max_iterations``. Finished iterations are skipped (CasADi ``Function.conditional``), so
+    one buffered call runs only the iterations a solve needs (measured in docs/mpc.md: a fixed
+    iteration count cycled between two plans on a third of the follower problems).
+    """
 
     def __init__(
         self,
         problem: ProblemDefinition,
         compiled: dict[str, ca.Function],
-        iterations: int = 3,
+        max_iterations: int = 15,
         constraint_margin: float = 1e-3,
-        cold_iterations: int = 10,
-        step_tolerance: float = 0.02,
-        trust_region: float = 0.3,
-        qp_solver: str = "qpoases",
+        tolerance: float = 5e-4,
+        step_tolerance: float = 1e-3,
+        cost_floor: float = 1e-3,
+        radius: float = 0.3,
+        max_radius: float = 0.3,
+        min_radius: float = 1e-3,
+        penalty: float = 100.0,
+        qp_solver: str = "daqp",
     ) -> None:
         """``constraint_margin`` (units of g, m) is asked of each linearised QP so that the
         curvature the linearisation misses does not push the final iterate below g = 0.
-        ``cold_iterations``: the iteration count of :meth:`solve` with ``cold=True``, for seeds
-        far from the optimum; a warm solve whose last step is still larger than
-        ``step_tolerance`` (∞-norm, input units) also continues with them."""
+        ``radius``, ``max_radius``, ``min_radius``: initial, largest and smallest trust region
+        as a share of each input's range (below ``min_radius`` the solve stops)."""
         self.problem = problem
-        self.iterations = iterations
+        self.max_iterations = max_iterations
         linearise = compiled[f"{problem.name}_linearise"]
         n_x = problem.n_x
-        x0 = ca.MX.sym("x0", n_x)
+        x = ca.MX.sym("x", n_x)
         p = ca.MX.sym("p", problem.layout.size)
-        lbx = ca.MX.sym("lbx", n_x)
-        ubx = ca.MX.sym("ubx", n_x)
-        # A box trust region: no input moves by more than this share of its range per
-        # iteration, which bounds the error of the linearised constraints (no line search).
-        trust = trust_region * (ubx - lbx)
+        lbx, ubx = ca.MX.sym("lbx", n_x), ca.MX.sym("ubx", n_x)
+        hessian, gradient, jacobian_g, below, above, _ = linearise(x, p)
+        rows = below.numel()
 
-        def gauss_newton_qp(x: ca.MX) -> dict[str, ca.MX]:
-            hessian, gradient, jacobian_g, g = linearise(x, p)
-            return {
-                "h": hessian,
-                "g": gradient,
-                "a": jacobian_g,
-                "lba": constraint_margin - g,
-                "lbx": ca.fmax(lbx - x, -trust),
-                "ubx": ca.fmin(ubx - x, trust),
-            }
+        def violation(below: ca.MX, above: ca.MX) -> ca.MX:
+            """Σ max(0, lower − h) + max(0, h − upper) from the gaps lower − h, upper − h."""
+            if rows == 0:
+                return ca.MX(0.0)
+            return ca.sum1(ca.fmax(0.0, below)) + ca.sum1(ca.fmax(0.0, -above))
 
         with quiet_stdout():
             qp = ca.conic(
                 f"{problem.name}_qp",
                 qp_solver,
-                {"h": ca.Sparsity.dense(n_x, n_x), "a": gauss_newton_qp(x0)["a"].sparsity()},
+                {"h": ca.Sparsity.dense(n_x, n_x), "a": jacobian_g.sparsity()},
                 {"error_on_fail": False, **QP_OPTIONS[qp_solver]},
             )
-
-        def fused(count: int) -> _BufferedFunction:
-            x, step = x0, x0
-            for _ in range(count):
-                step = qp(uba=ca.inf, **gauss_newton_qp(x))["x"]
-                x = x + step
-            last_step = ca.norm_inf(step)
-            return _BufferedFunction(
-                ca.Function(f"{problem.name}_fast{count}", [x0, p, lbx, ubx], [x, last_step])
-            )
-
-        self.cold_iterations = cold_iterations
-        self.step_tolerance = step_tolerance
-        self._solve = fused(iterations)
-        self._solve_cold = fused(cold_iterations)
-        self._first_calls = {id(self._solve), id(self._solve_cold)}
-
-    def _call(self, function: _BufferedFunction, *args: np.ndarray) -> list[np.ndarray]:
-        """Call a fused function; its first call creates the qpOASES memory (and banner)."""
-        if id(function) not in self._first_calls:
-            return function(*args)
-        with quiet_stdout():
-            result = function(*args)
-        self._first_calls.discard(id(function))
-        return result
+        # The state carried from iteration to iteration: the iterate, its linearisation, its
+        # merit, the radius, done flag, iteration count and the last step's size.
+        data = [ca.MX.sym(name, e.sparsity()) for name, e in
+                zip(("h", "gr", "a", "lo", "up"), (hessian, gradient, jacobian_g, below, above),
+                    strict=True)]  # fmt: skip
+        merit, radius_sym, done, count, last = (ca.MX.sym(name) for name in "mrdcl")
+        state = [x, *data, merit, radius_sym, done, count, last]
+        span = ubx - lbx
+        low = ca.fmax(lbx - x, -radius_sym * span)
+        high = ca.fmin(ubx - x, radius_sym * span)
+        solution = qp(h=data[0], g=data[1], a=data[2], lba=data[3] + constraint_margin,
+                      uba=data[4] - constraint_margin, lbx=low, ubx=high)  # fmt: skip
+        # A failed QP may return anything: keep the step inside the trust box and the bounds.
+        step = ca.fmin(ca.fmax(solution["x"], low), high)
+        candidate = x + step
+        c_hessian, c_gradient, c_jacobian, c_below, c_above, c_cost = linearise(candidate, p)
+        c_merit = c_cost + penalty * violation(c_below, c_above)
+        # Gauss-Newton model: J(x + s) ≈ J(x) + 2·(½ sᵀHs + gᵀs); the QP removes the violation.
+        predicted = -2.0 * solution["cost"] + penalty * violation(data[3], data[4])
+        ratio = (merit - c_merit) / ca.fmax(predicted, 1e-12)
+        accept = ca.logic_and(ratio > 0.1, c_merit < ca.inf)
+        size = ca.mmax(ca.fabs(step) / span)
+        # Shrink to a quarter of a poor (or failed: NaN ratio) step; grow after a good full step.
+        new_radius = ca.if_else(
+            ratio >= 0.25,
+            ca.if_else(ca.logic_and(ratio > 0.75, size > 0.9 * radius_sym),
+                       ca.fmin(2.0 * radius_sym, max_radius), radius_sym),
+            0.25 * size,
+        )  # fmt: skip
+        kept_merit = ca.if_else(accept, c_merit, merit)
+        # Converged: the model predicts (almost) nothing more from a step inside the trust
+        # region (a step cut by the region may only be small because the region is), or the
+        # step itself is negligible.
+        interior = size < 0.9 * radius_sym
+        small = ca.logic_or(
+            ca.logic_and(interior, predicted < tolerance * ca.fmax(kept_merit, cost_floor)),
+            size < step_tolerance,
+        )
+        finished = ca.logic_or(small, new_radius < min_radius)
+        taken = [ca.if_else(accept, new, old) for new, old in
+                 zip((candidate, c_hessian, c_gradient, c_jacobian, c_below, c_above), (x, *data),
+                     strict=True)]  # fmt: skip
+        iterate = ca.Function(
+            f"{problem.name}_tr_iteration",
+            [*state, p, lbx, ubx],
+            [*taken, kept_merit, new_radius, finished, count + 1, size],
+        )
+        passthrough = ca.Function(f"{problem.name}_tr_done", [*state, p, lbx, ubx], state)
+        skip_when_done = ca.Function.conditional(f"{problem.name}_tr_step", [iterate], passthrough)
+        # The fused solve: linearise at the (clipped) warm start, then the iterations.
+        x0 = ca.MX.sym("x0", n_x)
+        start = ca.fmin(ca.fmax(x0, lbx), ubx)
+        h0, gr0, a0, below0, above0, cost0 = linearise(start, p)
+        values = [start, h0, gr0, a0, below0, above0, cost0 + penalty * violation(below0, above0),
+                  ca.MX(radius), ca.MX(0.0), ca.MX(0.0), ca.MX(0.0)]  # fmt: skip
+        done_at = 1 + len(data) + 2  # state = [x, *data, merit, radius, done, count, last]
+        # Iterations 4.. come in blocks of 4, each skipped whole when done (a skipped step
+        # still copies the state, ~1 µs).
+        block_inputs = [*state, p, lbx, ubx]
+        inner = state
+        for _ in range(4):
+            inner = skip_when_done(inner[done_at], *inner, p, lbx, ubx)
+        block = ca.Function.conditional(
+            f"{problem.name}_tr_block",
+            [ca.Function(f"{problem.name}_tr_four", block_inputs, inner)],
+            passthrough,
+        )
+        remaining = max_iterations
+        while remaining > 0:
+            if 4 <= remaining <= max_iterations - 3:
+                values = block(values[done_at], *values, p, lbx, ubx)
+                remaining -= 4
+            else:
+                values = skip_when_done(values[done_at], *values, p, lbx, ubx)
+                remaining -= 1
+        self._solve = _BufferedFunction(
+            ca.Function(f"{problem.name}_fast", [x0, p, lbx, ubx],
+                        [values[0], values[done_at + 1], values[done_at + 2]])
+        )  # fmt: skip
+        self._first_call = True
 
     def solve(
         self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, cold: bool = False
     ) -> RawSolution:
-        """Run the fixed iterations from ``x0``; ``success`` means a finite result."""
+        """Iterate from ``x0`` until converged (``cold`` is accepted for the interface: the
+        stopping rule already gives a seed far from the optimum its iterations);
+        ``success`` means a finite result."""
         started = time.perf_counter()
-        x, last_step = self._call(self._solve_cold if cold else self._solve, x0, p, lbx, ubx)
-        iterations = self.cold_iterations if cold else self.iterations
-        if not cold and last_step[0] > self.step_tolerance:
-            # Still moving after the fixed iterations (a transient): continue from there.
-            x, last_step = self._call(self._solve_cold, x.copy(), p, lbx, ubx)
-            iterations += self.cold_iterations
+        if self._first_call:  # creates the QP solver's memory (qpOASES prints a banner)
+            with quiet_stdout():
+                x, count, _ = self._solve(x0, p, lbx, ubx)
+            self._first_call = False
+        else:
+            x, count, _ = self._solve(x0, p, lbx, ubx)
         elapsed_ms = (time.perf_counter() - started) * 1e3
         finite = bool(np.all(np.isfinite(x)))
-        return RawSolution(x.copy(), finite, iterations, elapsed_ms, "" if finite else "nan")
+        return RawSolution(x.copy(), finite, int(count[0]), elapsed_ms, "" if finite else "nan")
 
 
 class IpoptSolver:

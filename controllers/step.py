@@ -28,10 +28,12 @@ import numpy as np
 from lightcrew.controllers.backends import (
     CONSTRAINT_TOLERANCE,
     STATUS_RANK,
+    CheckedOutcome,
     CheckedSolver,
     SolveCounters,
     build_problems,
 )
+from lightcrew.controllers.crew import CrewEvent, CrewMonitor, PlanExchange
 from lightcrew.controllers.formation import (
     FormationGeometry,
     desired_light_positions_along,
@@ -72,6 +74,8 @@ LEADER_WEIGHTS = (
     "epsilon_excess_share",
 )
 FOLLOWER_WEIGHTS = ("vartheta", "iota1", "iota2", "iota3", "kappa", "lam", "mu")
+BRAKE_AFTER_FAILURES = 2
+"""Consecutive failed position solves (shifted previous plan kept) before braking to hover."""
 
 
 def _follower_names(count: int) -> tuple[str, ...]:
@@ -162,27 +166,30 @@ class FormationMPC:
         fov_horizontal_deg: float = 90.0,
         aspect: float = 4.0 / 3.0,
         geometry: FormationGeometry | None = None,
-        fast_iterations: int = 4,
-        heading_iterations: int = 2,
+        fast_iterations: int = 15,
+        heading_iterations: int = 8,
         team_slots: int | None = None,
         distance_offsets_m: Sequence[float] | None = None,
         obstacle_slots: int = 4,
         hull_reach_m: float = 0.0,
         height_limits_m: tuple[float, float] | None = None,
+        rng: np.random.Generator | None = None,
     ) -> None:
         """``team_slots`` (default: all teammates) fixes the number of other-UAV plans each
         position problem reserves; unused slots are padded far away. ``fast_iterations`` and
-        ``heading_iterations``: fixed SQP iterations of the fast backend for the position and
-        the (almost linear) heading problems. ``distance_offsets_m`` (one per follower, default 0)
-        is added to each light's distance, so two lights with the same role stand on the same
-        bearing at different distances. ``obstacle_slots``: how many of the nearest obstacles
-        each position problem sees (every plan is still checked against all of them).
+        ``heading_iterations``: the most trust-region SQP iterations of the fast backend for the
+        position and the (almost linear) heading problems (it stops once converged).
+        ``distance_offsets_m`` (one per follower, default 0) is added to each light's distance,
+        so two lights with the same role stand on the same bearing at different distances.
+        ``obstacle_slots``: how many of the nearest obstacles each position problem sees (every
+        plan is still checked against all of them).
         ``hull_reach_m``: farthest point of a UAV's collision hull from its body origin, m (the
         view limits d_a, d_s are hull clearances, so the problem bounds the origin by d + reach;
         r_a, an origin distance, must exceed it). ``height_limits_m``: the interior's (z_low,
         z_high), m: by the scene convention the interior box bounds UAV body origins (scenes keep
         it clear of floor and vault by more than the hull's vertical extent), so origins are kept
-        ``height_margin_m`` inside it (None: no height limit)."""
+        ``height_margin_m`` inside it (None: no height limit). ``rng`` draws the plan exchange's
+        lost messages and neighbour noise (faults only; default: seeded with 0)."""
         if not 0.0 <= hull_reach_m < params.r_a_m:
             raise ValueError(
                 f"hull_reach_m = {hull_reach_m} must be in [0, r_a_m = {params.r_a_m}): r_a bounds "
@@ -199,7 +206,9 @@ class FormationMPC:
             self.height_bounds_m = (float(low + inset), float(high - inset))
         self.params = params
         self.reference = reference
-        self.roles = tuple(follower_roles)
+        self.base_roles = tuple(follower_roles)
+        self.roles = self.base_roles
+        """Roles flown now: a follower may take over a lost teammate's key light."""
         offsets = np.zeros(len(self.roles)) if distance_offsets_m is None else distance_offsets_m
         self.distance_offsets_m = np.asarray(offsets, dtype=float)
         if self.distance_offsets_m.shape != (len(self.roles),):
@@ -226,10 +235,8 @@ class FormationMPC:
             problem, compiled = built[key]
             heading = key[0] in ("heading", "camera_heading")
             iterations = heading_iterations if heading else fast_iterations
-            # DAQP solves the small unconstrained-but-bounded heading QPs 3x faster; qpOASES
-            # is faster on the position QPs with their many inequalities.
-            qp_solver = "daqp" if heading else "qpoases"
-            return CheckedSolver(problem, compiled, backend, self.counters, iterations, qp_solver)
+            # DAQP: 30-40 µs per position QP where qpOASES took 30-80 (docs/mpc.md).
+            return CheckedSolver(problem, compiled, backend, self.counters, iterations, "daqp")
 
         p = params
         position_bounds = (
@@ -252,6 +259,8 @@ class FormationMPC:
         self._leader = _Solver(checked(keys[0]), {**leader_weights, **radii}, position_bounds)
         heading_checked = checked(keys[1])
         half_h, half_v = half_angles_rad(fov_horizontal_deg, aspect)
+        margin = math.radians(p.view_margin_deg)
+        half_h, half_v = min(half_h + margin, 1.5), min(half_v + margin, 1.5)
         camera_constants = {
             "track": p.zeta,
             "smooth": p.eta,
@@ -264,6 +273,11 @@ class FormationMPC:
             "d_a": hull_reach_m,
         }
         self._camera = _Solver(checked(keys[2]), camera_constants, rate_bounds)
+        # The camera heading without its pan barrier (pan = 0 leaves exactly J_L,2): the
+        # plain heading problem, a fifth of the camera heading problem's work.
+        self._camera_intended = _Solver(
+            heading_checked, {"track": p.zeta, "smooth": p.eta, "step_s": p.step_s}, rate_bounds
+        )
         follower_weights = {k: getattr(p, k) for k in FOLLOWER_WEIGHTS}
         view = {
             "d_s": p.d_s_m + hull_reach_m,
@@ -289,6 +303,17 @@ class FormationMPC:
             solver.min_relaxed_r_a_m = min(floor, p.r_a_m)
         self._segment_tables()
         self.plans: dict[str, Plan] = {}
+        """Each UAV's own latest plan (what it flies)."""
+        self.exchange = PlanExchange(self.names, rng or np.random.default_rng(0))
+        self.monitor = CrewMonitor(self.names, p.control_period_s, n, p.step_s)
+        self.events: list[CrewEvent] = self.monitor.events
+        """Detections and reactions, in time order (docs/faults.md)."""
+        self.halted: set[str] = set()
+        """Members whose onboard MPC has stopped (an injected fault): no solves, no plans."""
+        self.forced_failures: dict[str, tuple[float, str]] = {}
+        """Members whose position solves are made to fail until a time: name → (end s, mode)."""
+        self._failure_streak = dict.fromkeys(self.names, 0)
+        self._view: dict[str, Plan] = {}
         self._seed_wait: dict[str, int] = {}
         self.solve_log: list | None = None
         """Set to a list to collect ``(CheckedSolver, x0, p, lbx, ubx, kept outcome)`` per solve
@@ -296,6 +321,7 @@ class FormationMPC:
 
     # -- formation tables (per segment × role), so per-step lookups are fancy indexing --------
     def _segment_tables(self) -> None:
+        self._desired_for: Plan | None = None  # the tables change: desired positions anew
         segments = self.reference.segments
         roles = self.roles
         self._seg_normal = np.array([s.ooi_normal for s in segments], dtype=float)
@@ -313,35 +339,142 @@ class FormationMPC:
                 self._lux[i, j] = role_illuminance_lux(role, s.target_lux, s.key_fill_ratio)
 
     def desired_positions(self, follower_index: int, leader_plan: Plan) -> np.ndarray:
-        """p_j,d(k) (§5) for follower ``follower_index`` along the leader's plan, (N, 3) m."""
+        """p_j,d(k) (§5) for follower ``follower_index`` along the leader's plan, (N, 3) m
+        (every follower's computed at once and kept for the same plan)."""
+        if self._desired_for is not leader_plan:
+            self._desired = self.desired_positions_all(leader_plan)
+            self._desired_for = leader_plan
+        return self._desired[follower_index]
+
+    def desired_positions_all(self, leader_plan: Plan) -> np.ndarray:
+        """p_j,d(k) of every follower along the leader's plan, vectorised, (F, N, 3) m."""
+        count = len(self.roles)
         segment = self.reference.segment_indices(leader_plan.times_s)
-        return desired_light_positions_along(
-            leader_plan.positions_m,
-            self.reference.ooi_targets(leader_plan.times_s),
-            self._seg_normal[segment],
-            self._chi[segment, follower_index],
-            self._elevation[segment, follower_index],
-            self._lux[segment, follower_index],
-            self._seg_min[segment] + self.distance_offsets_m[follower_index],
-            self._seg_max[segment] + self.distance_offsets_m[follower_index],
+        n = len(segment)
+        offsets = np.repeat(self.distance_offsets_m, n)
+        positions = desired_light_positions_along(
+            np.tile(leader_plan.positions_m, (count, 1)),
+            np.tile(self.reference.ooi_targets(leader_plan.times_s), (count, 1)),
+            np.tile(self._seg_normal[segment], (count, 1)),
+            self._chi[segment, :count].T.ravel(),
+            self._elevation[segment, :count].T.ravel(),
+            self._lux[segment, :count].T.ravel(),
+            np.tile(self._seg_min[segment], count) + offsets,
+            np.tile(self._seg_max[segment], count) + offsets,
             self.intensity_cd,
             self.geometry.light_height_offset_m,
         )
+        return positions.reshape(count, n, 3)
 
     # -- lifecycle ---------------------------------------------------------------------------
     def reset(self, time_s: float, states: Mapping[str, UAVState]) -> None:
-        """Start every UAV with a hover plan at its current state."""
+        """Start every UAV with a hover plan at its current state (published to the team)."""
         p = self.params
         self._seed_wait.clear()
         self.plans = {
             name: hover_plan(name, time_s, states[name], p.horizon_steps, p.step_s)
             for name in self.names
         }
+        for plan in self.plans.values():
+            self.exchange.publish(plan, time_s)
+
+    # -- faults and reactions (docs/faults.md) -------------------------------------------------
+    def halt(self, name: str, time_s: float, why: str) -> None:
+        """Stop ``name``'s onboard MPC: it neither solves nor publishes until :meth:`resume`."""
+        self.halted.add(name)
+        self.events.append(CrewEvent(time_s, name, "mpc_halted", why))
+
+    def resume(self, name: str, time_s: float, state: UAVState) -> None:
+        """Restart a halted member's MPC from a hover plan at ``state``."""
+        if name not in self.halted:
+            return
+        self.halted.discard(name)
+        p = self.params
+        self.plans[name] = hover_plan(name, time_s, state, p.horizon_steps, p.step_s)
+        self._failure_streak[name] = 0
+        self.events.append(CrewEvent(time_s, name, "mpc_resumed", "planning again from hover"))
+
+    def force_failures(self, name: str, until_s: float, mode: str, time_s: float) -> None:
+        """Make ``name``'s position solves fail (``mode`` "fail" or "timeout") until ``until_s``."""
+        self.forced_failures[name] = (until_s, mode)
+        self.events.append(
+            CrewEvent(time_s, name, f"solver_{mode}", f"injected until t = {until_s:.2f} s")
+        )
+
+    def perceive(self, obstacle_map, reference: MissionReference, time_s: float, why: str) -> None:
+        """Plan against another map of the church from now on (a perceived, perturbed one)."""
+        self.obstacles = obstacle_slots_for(obstacle_map)
+        self.reference = reference
+        self._segment_tables()
+        self.events.append(CrewEvent(time_s, LEADER, "map_changed", why))
+
+    def _effective_roles(self) -> tuple[str, ...]:
+        """The lost-role policy: when no active follower flies the key light, the first active
+        fill light takes it (the key models the OoI; the fill only softens its shadows)."""
+        out = set(self.halted) | set(self.monitor.lost)
+        roles = list(self.base_roles)
+        active = [j for j, name in enumerate(self.followers) if name not in out]
+        if active and not any(roles[j] == "key" for j in active) and "key" in self.base_roles:
+            fills = [j for j in active if roles[j] == "fill"]
+            if fills:
+                roles[fills[0]] = "key"
+        return tuple(roles)
+
+    def _update_roles(self, time_s: float) -> None:
+        roles = self._effective_roles()
+        if roles == self.roles:
+            return
+        for name, old, new in zip(self.followers, self.roles, roles, strict=True):
+            if old != new:
+                self.events.append(CrewEvent(time_s, name, "role_change", f"{old} → {new}"))
+        self.roles = roles
+        self._segment_tables()
+
+    def _publish(self, name: str, plan: Plan, time_s: float) -> None:
+        """Share ``plan``; teammates solved later in this step see it when it arrives now."""
+        self.exchange.publish(plan, time_s)
+        if name in self.monitor.lost:
+            return
+        received = self.exchange.latest(name, time_s)
+        if received is plan:
+            self._view[name] = self.exchange.noisy(plan)
+
+    def _forced(self, name: str, time_s: float) -> str | None:
+        entry = self.forced_failures.get(name)
+        if entry is None:
+            return None
+        until_s, mode = entry
+        if time_s >= until_s:
+            del self.forced_failures[name]
+            self.events.append(CrewEvent(time_s, name, "solver_restored", "injected failure ended"))
+            return None
+        return mode
+
+    def _after_position_solve(
+        self, name: str, plan: Plan, outcome, state: UAVState, time_s: float
+    ) -> Plan:
+        """Shifted previous plan on a failure; after :data:`BRAKE_AFTER_FAILURES` in a row,
+        brake and hover where the UAV is (the flight controller brakes to the hover setpoint)."""
+        if outcome.status != "fallback_shifted":
+            if self._failure_streak[name] >= BRAKE_AFTER_FAILURES:
+                self.events.append(CrewEvent(time_s, name, "mpc_recovered", "solves succeed"))
+            self._failure_streak[name] = 0
+            return plan
+        self._failure_streak[name] += 1
+        if self._failure_streak[name] < BRAKE_AFTER_FAILURES:
+            return plan
+        if self._failure_streak[name] == BRAKE_AFTER_FAILURES:
+            self.events.append(
+                CrewEvent(time_s, name, "brake", f"{BRAKE_AFTER_FAILURES} failed solves in a row")
+            )
+        p = self.params
+        braked = hover_plan(name, time_s, state, p.horizon_steps, p.step_s)
+        return replace(braked, gimbal_rates_rad_s=plan.gimbal_rates_rad_s)
 
     def _others(self, exclude: str) -> np.ndarray:
         n = self.params.horizon_steps
         others = np.full((self.slots, n, 3), FAR_AWAY_M)
-        rows = [self.plans[name].positions_m for name in self.names if name != exclude]
+        rows = [self._view[name].positions_m for name in self.names if name != exclude]
         if rows:
             others[: len(rows)] = np.asarray(rows)
         return others
@@ -396,7 +529,10 @@ class FormationMPC:
         elif stuck and far:
             candidates = [outcome]
             for seed in self._rest_seeds(state, goal_m):
-                candidates.append(checked.solve(seed, solver.p, solver.lbx, solver.ubx, False))
+                # A seed is an extra candidate: no IPOPT fallback for it (20-200 ms).
+                candidates.append(
+                    checked.solve(seed, solver.p, solver.lbx, solver.ubx, False, fallback=False)
+                )
             best = min(candidates, key=lambda o: (STATUS_RANK[o.status], o.cost))
             # Seeds that lose (truly stuck, e.g. a turn blocked by an obstacle) are retried
             # only every few steps.
@@ -438,9 +574,13 @@ class FormationMPC:
 
         checked.validate = clear_of_all_obstacles
         x0 = warm.inputs.T.ravel()
-        outcome = self._best_of_seeds(solver, name, x0, state, goal_m)
+        forced = self._forced(name, time_s)
+        if forced is not None:
+            outcome = _failed_outcome(solver, x0)
+        else:
+            outcome = self._best_of_seeds(solver, name, x0, state, goal_m)
         relaxed_m = 0.0
-        if outcome.status == "fallback_shifted":
+        if outcome.status == "fallback_shifted" and forced is None:
             relaxed_m = solver.relax_for(x0, self.params)
             retry = self._best_of_seeds(solver, name, x0, state, goal_m)
             outcome = replace(retry, solve_time_ms=retry.solve_time_ms + outcome.solve_time_ms)
@@ -486,7 +626,13 @@ class FormationMPC:
         targets = self.reference.ooi_targets(plan.times_s)
         delta = targets - plan.positions_m
         desired = np.arctan2(delta[:, 1], delta[:, 0])
-        pitch = np.arctan2(delta[:, 2], np.hypot(delta[:, 0], delta[:, 1]))
+        aim = np.arctan2(delta[:, 2], np.hypot(delta[:, 0], delta[:, 1]))
+        previous = self.plans[plan.uav]
+        pitch = rate_limited(
+            aim,
+            float(previous.gimbal_pitch_rad[self.params.applied_steps - 1]),
+            self.params.gimbal_rate_max_rad_s * self.params.step_s,
+        )
         if "camera_pitch" in solver.slices:
             solver.set("camera_pitch", pitch)
         solver.set("phi0", state.gimbal_yaw_rad)
@@ -500,48 +646,92 @@ class FormationMPC:
         return plan.with_gimbal(outcome.x, pitch), outcome
 
     def step(self, time_s: float, states: Mapping[str, UAVState]) -> StepResult:
-        """Run one control step at ``time_s`` from the UAVs' current ``states``."""
+        """Run one control step at ``time_s`` from the UAVs' current ``states``.
+
+        Halted members are not solved; lost members are seen by the others as hover plans at
+        their observed positions (:class:`~lightcrew.controllers.crew.CrewMonitor`)."""
         started = time.perf_counter()
         if not self.plans:
             self.reset(time_s, states)
+        self._view = self.monitor.team_view(self.exchange, time_s, states)
+        self._update_roles(time_s)
         p = self.params
         times = time_s + p.step_s * np.arange(1, p.horizon_steps + 1)
         results: list[SolveResult] = []
         leader_state = states[LEADER]
-        expert = self.reference.expert_positions(times)
-        self._leader.set("expert_path", expert)
-        self._leader.set("ooi_target", self.reference.ooi_targets(times))
-        plan, outcome, warm = self._solve_position(
-            self._leader, LEADER, leader_state, time_s, expert[-1]
+        intended = None
+        if LEADER not in self.halted:
+            expert = self.reference.expert_positions(times)
+            self._leader.set("expert_path", expert)
+            self._leader.set("ooi_target", self.reference.ooi_targets(times))
+            plan, outcome, warm = self._solve_position(
+                self._leader, LEADER, leader_state, time_s, expert[-1]
+            )
+            plan = self._after_position_solve(LEADER, plan, outcome, leader_state, time_s)
+            results.append(_result(LEADER, "leader_position", outcome))
+            self._camera.set("camera_position", plan.positions_m)
+            self._camera.set("others", self._others(LEADER))
+            # Where the camera would look without its pan barrier: shown to the lights.
+            intended, _ = self._solve_heading(
+                self._camera_intended, plan, warm, leader_state, log=False
+            )
+            plan, outcome = self._solve_heading(self._camera, plan, warm, leader_state)
+            results.append(_result(LEADER, "camera_heading", outcome))
+            self.plans[LEADER] = plan
+            self._publish(LEADER, plan, time_s)
+        # The followers frame the camera as they received it (itself when it arrived now).
+        camera = self._view[LEADER]
+        intended_yaw = (
+            intended.gimbal_yaw_rad
+            if intended is not None and camera.start_time_s == time_s
+            else camera.gimbal_yaw_rad
         )
-        results.append(_result(LEADER, "leader_position", outcome))
-        self._camera.set("camera_position", plan.positions_m)
-        self._camera.set("others", self._others(LEADER))
-        # Where the camera would look without its pan barrier: shown to the lights.
-        self._camera.set("pan", 0.0)
-        intended, _ = self._solve_heading(self._camera, plan, warm, leader_state, log=False)
-        self._camera.set("pan", p.pan)
-        plan, outcome = self._solve_heading(self._camera, plan, warm, leader_state)
-        results.append(_result(LEADER, "camera_heading", outcome))
-        self.plans[LEADER] = plan
         for j, name in enumerate(self.followers):
+            if name in self.halted:
+                continue
             solver = self._followers[j]
-            desired = self.desired_positions(j, plan)
+            desired = self.desired_positions(j, camera)
             solver.set("desired_position", desired)
-            solver.set("camera_position", plan.positions_m)
-            solver.set("camera_yaw", plan.gimbal_yaw_rad)
-            solver.set("camera_pitch", plan.gimbal_pitch_rad)
-            solver.set("camera_yaw_intended", intended.gimbal_yaw_rad)
+            solver.set("camera_position", camera.positions_m)
+            solver.set("camera_yaw", camera.gimbal_yaw_rad)
+            solver.set("camera_pitch", camera.gimbal_pitch_rad)
+            solver.set("camera_yaw_intended", intended_yaw)
             f_plan, outcome, f_warm = self._solve_position(
                 solver, name, states[name], time_s, desired[-1]
             )
+            f_plan = self._after_position_solve(name, f_plan, outcome, states[name], time_s)
             results.append(_result(name, "follower_position", outcome))
             f_plan, outcome = self._solve_heading(self._lights[j], f_plan, f_warm, states[name])
             results.append(_result(name, "light_heading", outcome))
             self.plans[name] = f_plan
+            self._publish(name, f_plan, time_s)
         solver_ms = sum(r.solve_time_ms for r in results)
         total_ms = (time.perf_counter() - started) * 1e3
         return StepResult(time_s, dict(self.plans), tuple(results), solver_ms, total_ms - solver_ms)
+
+
+def _failed_outcome(solver: _Solver, x0: np.ndarray) -> CheckedOutcome:
+    """An injected failure: the shifted previous plan kept, as after a real failed solve."""
+    x = np.clip(x0, solver.lbx, solver.ubx)
+    _, terms, min_g = solver.checked.check(x, solver.p, solver.lbx, solver.ubx)
+    names = solver.checked.problem.term_names
+    by_term = dict(zip(names, map(float, terms), strict=True))
+    cost = float(np.sum(terms))
+    return CheckedOutcome(x, "fallback_shifted", 0, 0.0, cost, by_term, float(min_g))
+
+
+def rate_limited(values: np.ndarray, start: float, max_step: float) -> np.ndarray:
+    """``values`` (N,) followed from ``start`` moving at most ``max_step`` per element.
+
+    The gimbal pitch of a plan: aimed at the OoI, but tilting at the gimbal rate bound ω_max,
+    so at a change of OoI the view pyramid the followers avoid is where the camera really looks
+    (a pitch that jumped in the plan would let the real view sweep over a light)."""
+    out = np.empty(len(values))
+    current = start
+    for k, value in enumerate(values):
+        current += min(max(float(value) - current, -max_step), max_step)
+        out[k] = current
+    return out
 
 
 def _reversing_heading(state: UAVState, previous: Plan, warm: Plan) -> UAVState:

@@ -87,7 +87,7 @@ class FrustumProbe:
         self.data = mujoco.MjData(self.model)
         self._frustum = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "frustum")
         self._copies = [self._frustum + 1 + i for i in range(len(self._sources))]
-        self._quat = np.zeros(4)
+        self._quats = np.zeros((1 + len(self._sources), 4))
         self.far_m = far_m
 
     def distances(self, data: mujoco.MjData, cap_m: float = 5.0) -> dict[str, float]:
@@ -96,17 +96,19 @@ class FrustumProbe:
         ``<= 0``: the follower is (partly) inside the view. Values above ``cap_m`` read ``cap_m``.
         """
         d = self.data
-        quat = self._quat
-        mujoco.mju_mat2Quat(quat, data.cam_xmat[self.camera_id])
+        quats = self._quats
+        mat2quat = mujoco.mju_mat2Quat
+        mat2quat(quats[0], data.cam_xmat[self.camera_id])
+        for row, xmat in zip(quats[1:], data.geom_xmat[self._sources], strict=True):
+            mat2quat(row, xmat)
         d.mocap_pos[0] = data.cam_xpos[self.camera_id]
-        d.mocap_quat[0] = quat
-        for i, g in enumerate(self._sources, start=1):
-            d.mocap_pos[i] = data.geom_xpos[g]
-            mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
-            d.mocap_quat[i] = quat
+        d.mocap_pos[1:] = data.geom_xpos[self._sources]
+        d.mocap_quat[:] = quats
         mujoco.mj_kinematics(self.model, d)
         out: dict[str, float] = {uav.name: cap_m for uav in self.followers}
+        distance, model, frustum = mujoco.mj_geomDistance, self.model, self._frustum
         for owner, copy in zip(self.owner, self._copies, strict=True):
-            value = mujoco.mj_geomDistance(self.model, d, self._frustum, copy, cap_m, None)
-            out[owner] = min(out[owner], value)
+            value = distance(model, d, frustum, copy, cap_m, None)
+            if value < out[owner]:
+                out[owner] = value
         return out

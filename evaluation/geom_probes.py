@@ -119,22 +119,24 @@ def _closest(
     model: mujoco.MjModel,
     data: mujoco.MjData,
     gaps: np.ndarray,
-    geoms_a: np.ndarray,
-    geoms_b: np.ndarray,
+    geoms_a: list[int],
+    geoms_b: list[int],
     best: float,
 ) -> float:
     """Smallest exact distance between a geom of ``geoms_a`` and one of ``geoms_b``, or ``best``
     if none is nearer. ``gaps`` (A, B) are their box gaps, lower bounds of the true distances:
     pairs are queried nearest box first, and only while their gap is below the best so far."""
     candidates = np.flatnonzero(gaps < best)
+    if not candidates.size:
+        return best
     columns = gaps.shape[1]
-    for flat in candidates[np.argsort(gaps.flat[candidates], kind="stable")]:
-        a, b = divmod(int(flat), columns)
-        if gaps[a, b] >= best:
+    flat_gaps = gaps.ravel().tolist()
+    distance = mujoco.mj_geomDistance
+    for flat in candidates[np.argsort(gaps.flat[candidates], kind="stable")].tolist():
+        if flat_gaps[flat] >= best:
             break
-        best = min(
-            best, mujoco.mj_geomDistance(model, data, int(geoms_a[a]), int(geoms_b[b]), best, None)
-        )
+        a, b = divmod(flat, columns)
+        best = min(best, distance(model, data, geoms_a[a], geoms_b[b], best, None))
     return best
 
 
@@ -152,6 +154,9 @@ class DistanceProbe:
         self.cap_m = float(cap_m)
         self.names = tuple(u.name for u in fleet.uavs)
         self.uav_geoms = [np.array(u.collision_geom_ids, dtype=int) for u in fleet.uavs]
+        self._uav_geom_lists = [[int(g) for g in geoms] for geoms in self.uav_geoms]
+        self._all_uav_geoms = np.concatenate(self.uav_geoms) if self.uav_geoms else np.zeros(0, int)
+        self._uav_splits = np.cumsum([len(g) for g in self.uav_geoms])[:-1]
         in_uav = {g for u in fleet.uavs for g in u.geom_ids}
         static = [
             g
@@ -161,6 +166,8 @@ class DistanceProbe:
         plane = int(mujoco.mjtGeom.mjGEOM_PLANE)
         self.planes = np.array([g for g in static if model.geom_type[g] == plane], dtype=int)
         self.static = np.array([g for g in static if model.geom_type[g] != plane], dtype=int)
+        self._plane_list = [int(g) for g in self.planes]
+        self._static_list = [int(g) for g in self.static]
         self._static_aabb: np.ndarray | None = None
 
     def _static_boxes(self, data: mujoco.MjData) -> np.ndarray:
@@ -168,39 +175,56 @@ class DistanceProbe:
             self._static_aabb = _world_aabb(self.model, data, self.static)
         return self._static_aabb
 
-    def clearances(self, data: mujoco.MjData) -> np.ndarray:
-        """Per UAV: smallest distance of its collision geoms to the static scene, (U,), m."""
+    def uav_boxes(self, data: mujoco.MjData) -> list[np.ndarray]:
+        """World AABBs of each UAV's collision geoms now, one (G, 2, 3) array per UAV: pass them
+        to :meth:`clearances` and :meth:`separations` of the same ``data`` to compute them once."""
+        boxes = _world_aabb(self.model, data, self._all_uav_geoms)
+        return np.split(boxes, self._uav_splits)
+
+    def clearances(self, data: mujoco.MjData, boxes: list[np.ndarray] | None = None) -> np.ndarray:
+        """Per UAV: smallest distance of its collision geoms to the static scene, (U,), m.
+
+        ``boxes``: :meth:`uav_boxes` of this ``data`` (computed here when None).
+        """
         model, cap = self.model, self.cap_m
         static_boxes = self._static_boxes(data)
+        static = self._static_list
         distance = mujoco.mj_geomDistance
+        if boxes is None:
+            boxes = self.uav_boxes(data)
         out = np.full(len(self.uav_geoms), cap)
-        for u, geoms in enumerate(self.uav_geoms):
-            boxes = _world_aabb(model, data, geoms)
+        for u, geoms in enumerate(self._uav_geom_lists):
+            uav_boxes = boxes[u]
             best = cap
-            for plane in self.planes:
+            for plane in self._plane_list:
                 for g in geoms:
-                    best = min(best, distance(model, data, int(g), int(plane), best, None))
-            hull = np.stack([boxes[:, 0].min(0), boxes[:, 1].max(0)])
+                    best = min(best, distance(model, data, g, plane, best, None))
+            hull = np.stack([uav_boxes[:, 0].min(0), uav_boxes[:, 1].max(0)])
             gaps = _aabb_gap(hull, static_boxes)
+            gap_list = gaps.tolist()
             # Nearest boxes first; a box gap is a lower bound of the true distance.
-            for index in np.argsort(gaps, kind="stable"):
-                if gaps[index] >= best:
+            for index in np.argsort(gaps, kind="stable").tolist():
+                if gap_list[index] >= best:
                     break
-                geom_gaps = _aabb_gap(static_boxes[index], boxes)
-                other = int(self.static[index])
+                geom_gaps = _aabb_gap(static_boxes[index], uav_boxes).tolist()
+                other = static[index]
                 for g, gap in zip(geoms, geom_gaps, strict=True):
                     if gap < best:
-                        best = min(best, distance(model, data, int(g), other, best, None))
+                        best = min(best, distance(model, data, g, other, best, None))
             out[u] = best
         return out
 
-    def separations(self, data: mujoco.MjData) -> np.ndarray:
-        """Distance between the collision geoms of each UAV pair, (U, U), m (inf on diagonal)."""
+    def separations(self, data: mujoco.MjData, boxes: list[np.ndarray] | None = None) -> np.ndarray:
+        """Distance between the collision geoms of each UAV pair, (U, U), m (inf on diagonal).
+
+        ``boxes``: :meth:`uav_boxes` of this ``data`` (computed here when None).
+        """
         model, cap = self.model, self.cap_m
         count = len(self.uav_geoms)
         out = np.full((count, count), np.inf)
-        geoms = self.uav_geoms
-        boxes = [_world_aabb(model, data, g) for g in geoms]
+        geoms = self._uav_geom_lists
+        if boxes is None:
+            boxes = self.uav_boxes(data)
         for i in range(count):
             for j in range(i + 1, count):
                 gaps = _aabb_gaps(boxes[i], boxes[j])

@@ -8,7 +8,8 @@ and can cast shadows, one camera, and an "albedo" light. For a camera pose, a se
 
 * ``full``: every spotlight and the scene's own lights, drones casting shadows;
 * ``full_without_drone_shadows``: the same with the stand-in hulls casting no shadow;
-* ``light_alone[k]``: spotlight ``k`` alone (``model.light_active``), nothing else;
+* ``light_alone[k]``: spotlight ``k`` alone (``model.light_active``), nothing else (and its
+  linear levels, re-rendered brighter when the light is dim: 8 bits would quantise a dim fill);
 * ``albedo``: one directional light with ambient 1 and no diffuse: pixel/255 = surface albedo;
 * ``geom_ids``: the segmentation render's geom id per pixel (-1 for background or non-geoms).
 
@@ -30,6 +31,12 @@ import numpy as np
 from lightcrew.evaluation.photometric_model import DEFAULT_EXPOSURE, Exposure, Spotlight
 from lightcrew.sim.photometry import diffuse_from_candela
 from lightcrew.sim.render import make_renderer
+
+REEXPOSE_BELOW = 100
+"""A light-alone frame whose brightest channel is below this (of 255) is rendered again brighter."""
+
+REEXPOSED_PEAK = 240.0
+"""Brightest channel (of 255) a re-exposed light-alone frame is brought to (clear of clipping)."""
 
 HIDDEN_POSITION_M = np.array([0.0, 0.0, -50.0])
 """Where unused stand-in hulls are parked (below the floor, out of every view)."""
@@ -103,7 +110,9 @@ class DronePose:
 
 @dataclass(frozen=True, eq=False)
 class RenderPasses:
-    """Images of one scoring frame, each (H, W, 3) uint8 except ``geom_ids`` (H, W) int.
+    """Images of one scoring frame, each (H, W, 3) uint8 except ``geom_ids`` (H, W) int and
+    ``light_alone_levels`` (H, W, 3) float: each light alone as linear levels at the camera's
+    exposure, re-exposed when dim (:meth:`ScoringScene.render_light_alone_levels`).
 
     ``lights`` and ``drones`` are what was drawn; ``camera`` the pose used.
     """
@@ -116,6 +125,7 @@ class RenderPasses:
     light_alone: tuple[np.ndarray, ...]
     albedo: np.ndarray
     geom_ids: np.ndarray
+    light_alone_levels: tuple[np.ndarray, ...] = ()
 
 
 def _quat_from_xmat(xmat: np.ndarray) -> np.ndarray:
@@ -290,10 +300,30 @@ class ScoringScene:
         self.model.geom_castshadow[self.drone_geom_ids] = True
         return image
 
-    def render_light_alone(self, k: int) -> np.ndarray:
-        """Spotlight ``k`` alone, (H, W, 3) uint8."""
+    def render_light_alone(self, k: int, gain: float = 1.0) -> np.ndarray:
+        """Spotlight ``k`` alone, (H, W, 3) uint8; ``gain`` multiplies its intensity for this
+        render only (a longer exposure of a dim light)."""
         self._activate([k], scene_lights=False)
-        return self._render()
+        light_id = self.light_ids[k]
+        diffuse = self.model.light_diffuse[light_id].copy()
+        self.model.light_diffuse[light_id] = diffuse * gain
+        try:
+            return self._render()
+        finally:
+            self.model.light_diffuse[light_id] = diffuse
+
+    def render_light_alone_levels(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Spotlight ``k`` alone: the frame at the camera's exposure (H, W, 3) uint8, and its
+        linear levels (H, W, 3) float at full precision. A dim light (brightest channel below
+        :data:`REEXPOSE_BELOW`) is rendered again at a gain that brings its brightest channel to
+        :data:`REEXPOSED_PEAK` and divided back: the renderer is linear, and 8 bits alone would
+        quantise a dim fill's 5/255 by ±10 %."""
+        image = self.render_light_alone(k)
+        peak = int(image.max())
+        if peak == 0 or peak >= REEXPOSE_BELOW:
+            return image, image / 255.0
+        gain = REEXPOSED_PEAK / peak
+        return image, self.render_light_alone(k, gain) / (255.0 * gain)
 
     def render_albedo(self) -> np.ndarray:
         """Surface albedo (pixel/255), (H, W, 3) uint8."""
@@ -326,13 +356,15 @@ class ScoringScene:
             if drones and drone_shadow_pass
             else full
         )
+        alone = [self.render_light_alone_levels(k) for k in range(len(lights))]
         return RenderPasses(
             camera=camera,
             lights=tuple(lights),
             drones=tuple(drones),
             full=full,
             full_without_drone_shadows=no_drone_shadows,
-            light_alone=tuple(self.render_light_alone(k) for k in range(len(lights))),
+            light_alone=tuple(image for image, _ in alone),
             albedo=self.render_albedo(),
             geom_ids=self.render_geom_ids(),
+            light_alone_levels=tuple(levels for _, levels in alone),
         )

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from lightcrew.controllers.formation import role_angle_rad
+from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.evaluation.light_renders import CameraPose, DronePose
 from lightcrew.evaluation.photometric_model import Spotlight
 from lightcrew.evaluation.preflight_geometry import planned_frame
@@ -57,16 +58,30 @@ def scoring_times(
 
 
 def planned_frame_state(
-    mission: Mission, scene: SceneInfo, t_s: float, with_drones: bool = True
+    mission: Mission,
+    scene: SceneInfo,
+    t_s: float,
+    with_drones: bool = True,
+    obstacle_map: ObstacleMap | None = None,
 ) -> FrameState:
     """The expert plan at ``t_s``: camera on the path looking at the segment's OoI target, each
-    follower's spotlight at its desired position aimed at the target, hulls behind the lights."""
+    follower's spotlight at its desired position aimed at the target, hulls behind the lights.
+
+    With ``obstacle_map``, a desired position closer than ``mission.mpc.r_a_m`` to an obstacle
+    is moved out to ``r_a_m`` along the obstacle's normal: where the MPC's hard bound holds the
+    light (raking.toml asks for less than ``r_a_m`` from the wall on purpose)."""
     plan = planned_frame(mission, scene, t_s)
     target = scene.ooi(plan.ooi).target_m
     formation = mission.formation
+    lights_m = plan.lights_m.copy()
+    if obstacle_map is not None:
+        for _ in range(3):  # a corner between two obstacles needs a second step
+            distance, normal = obstacle_map.signed_distance_and_gradient(lights_m)
+            inside = distance < mission.mpc.r_a_m - 1e-9
+            lights_m[inside] += (mission.mpc.r_a_m - distance[inside])[:, None] * normal[inside]
     lights = tuple(
         Spotlight.aimed_at(
-            plan.lights_m[k],
+            lights_m[k],
             target,
             intensity_cd=formation.intensity_cd,
             cutoff_deg=formation.cutoff_deg,

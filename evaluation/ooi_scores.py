@@ -55,6 +55,11 @@ EXPOSURE_TARGET = 0.4
 DRONE_SHADOW_DROP = 0.8
 """An OoI pixel is in a drone's shadow when the drones' shadows take more than 20 % of its light."""
 
+REACHED_LEVEL = 1.0 / 255.0
+"""A pixel is reached by a light when its light-alone level (full precision, re-exposed when dim)
+exceeds this: a shadowed pixel reads 0 there. 4/255 on 8-bit levels dropped most of a dimmed
+fill's pixels on the dark gilt pulpit and biased the key:fill median (2.94 for 1.96 set)."""
+
 U0_CELL_PX = 8
 """U0 is evaluated on a grid of cell means of this many pixels per side (a calculation grid)."""
 
@@ -304,9 +309,10 @@ class LightScorer:
         passes = sc.render_passes(state.camera, state.lights, state.drones)
         mask = np.isin(passes.geom_ids, sc.body_geom_ids(ooi.body))
         albedo = lm.luma(passes.albedo)
+        alone = passes.light_alone_levels or passes.light_alone  # full-precision linear levels
         lux_each = [
             np.nan_to_num(lux_from_levels(lm.luma(img), albedo, self.settings.exposure))
-            for img in passes.light_alone
+            for img in alone
         ]
         lux = np.sum(lux_each, axis=0) if lux_each else np.zeros(mask.shape)
         lux_on = np.where(mask & (albedo >= 0.02), lux, np.nan)
@@ -330,12 +336,10 @@ class LightScorer:
         }
         if "key" in roles and "fill" in roles:
             values["key_fill_ratio"] = lm.key_fill_ratio(
-                passes.light_alone[roles.index("key")],
-                passes.light_alone[roles.index("fill")],
-                mask,
+                alone[roles.index("key")], alone[roles.index("fill")], mask, REACHED_LEVEL
             )
         if "back" in roles:
-            values["rim_index"] = lm.rim_index(passes.light_alone[roles.index("back")], mask)
+            values["rim_index"] = lm.rim_index(alone[roles.index("back")], mask)
         angles = tuple(
             LightAngle(
                 role=light.role,
@@ -401,7 +405,8 @@ class LightScorer:
         points = surface.points_m.reshape(*mask.shape, 3)[mask]
         on = np.isfinite(points).all(axis=1)
         lux = lux_on[mask]
-        key = max(sides, key=lambda k: float(np.nanmean(lm.luma(passes.light_alone[k])[mask])))
+        alone = passes.light_alone_levels or passes.light_alone
+        key = max(sides, key=lambda k: float(np.nanmean(lm.luma(alone[k])[mask])))
         angle = relief.grazing_angle_deg(lights[key].position_m, points[on], normal)
         near_far, exponent = relief.rake_falloff(lux[on], lights[key].position_m, points[on])
         low, high = GRAZING_BAND_DEG

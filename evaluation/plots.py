@@ -90,9 +90,13 @@ def plot_trajectories(
 
 
 def plot_costs(
-    path: Path, tracking_cost: Mapping[str, Sequence[tuple[float, float]]], title: str = ""
+    path: Path,
+    tracking_cost: Mapping[str, Sequence[tuple[float, float]]],
+    title: str = "",
+    events: Sequence[tuple[float, str]] = (),
 ) -> Path:
-    """Write the Fig. 3-like figure: name → [(time s, tracking cost)] of its position solves."""
+    """Write the Fig. 3-like figure: name → [(time s, tracking cost)] of its position solves;
+    ``events`` (time s, label), faults and reactions, are marked as labelled vertical lines."""
     fig, axis = plt.subplots(figsize=(9, 4), constrained_layout=True)
     for name, series in tracking_cost.items():
         if not series:
@@ -100,6 +104,10 @@ def plot_costs(
         t, cost = np.array(series, dtype=float).T
         axis.plot(t, cost, color=COLOURS.get(name), lw=1.2, label=name)
     axis.set_yscale("symlog", linthresh=1e-3)
+    for time_s, label in events:
+        axis.axvline(time_s, color="0.4", lw=0.8, ls="--")
+        axis.text(time_s, 1.0, label, transform=axis.get_xaxis_transform(), rotation=90,
+                  va="top", ha="right", fontsize=6, color="0.3")  # fmt: skip
     axis.set_xlabel("time, s")
     axis.set_ylabel("tracking cost")
     axis.set_title(title or "trajectory-tracking cost of each UAV")

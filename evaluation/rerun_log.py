@@ -152,6 +152,18 @@ class RerunLog:
         self.stream.set_time("sim_time", duration=float(time_s))
         self._log("camera/image", rr.Image(image))
 
+    def log_events(self, events) -> None:
+        """The run's events (``t_s``, ``uav``, ``kind``, ``detail``) as text on the timeline."""
+        for event in events:
+            self.stream.set_time("sim_time", duration=float(event.t_s))
+            level = (
+                "WARN"
+                if event.kind.startswith(("fault_", "lost_", "brake", "emergency"))
+                else "INFO"
+            )
+            text = f"{event.uav or 'world'}: {event.kind} ({event.detail})"
+            self._log("events", rr.TextLog(text, level=level))
+
     def close(self) -> None:
         """Flush everything to the file."""
         self.stream.flush()

@@ -13,6 +13,7 @@ estimator, the flight controllers and the loop itself).
 from __future__ import annotations
 
 import copy
+import math
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -101,8 +102,15 @@ def _write_plots(run: MissionRun) -> list:
             outlines,
             title,
         ),
-        plot_costs(folder / "cost.png", run.tracking_cost, title),
+        plot_costs(folder / "cost.png", run.tracking_cost, title, _plot_events(run)),
     ]
+
+
+def _plot_events(run: MissionRun) -> list[tuple[float, str]]:
+    """(time s, label) of the injections and the crew's detections and reactions."""
+    shown = ("fault_", "lost_", "rejoined", "brake", "role_change", "emergency", "touchdown")
+    return [(e.t_s, f"{e.uav or 'world'}: {e.kind}") for e in run.events()
+            if e.kind.startswith(shown)]  # fmt: skip
 
 
 def _scoring_summary(run: MissionRun, lit: RunLighting | None) -> dict[str, Any]:
@@ -135,6 +143,7 @@ def finish_outputs(
         timing["encoding_s"] = run.video.encode_s
     if run.rerun is not None:
         started = time.perf_counter()
+        run.rerun.log_events(run.events())
         run.rerun.close()
         timing["rerun_s"] += time.perf_counter() - started
         outputs.append("recording.rrd")
@@ -159,6 +168,8 @@ def finish_outputs(
             "metrics_s",
             "logging_s",
             "rerun_s",
+            "dimmer_s",
+            "faults_s",
             "rendering_s",
             "encoding_s",
         )
@@ -166,6 +177,7 @@ def finish_outputs(
     timing["physics_s"] = physics_s
     timing["flight_control_s"] = max(timing["loop_s"] - in_tasks - physics_s, 0.0)
     flight = run.metrics.summary()
+    events = run.events()
     sim_time = sim.time_s
     params = run.mission.mpc
     metrics: dict[str, Any] = {
@@ -189,10 +201,13 @@ def finish_outputs(
         "r_s_m": params.r_s_m,
         "mpc": _mpc_summary(run),
         "faults": {
-            "listed": [{"kind": f.kind, "uav": f.uav, "t_s": f.t_s} for f in run.mission.faults],
-            "injected": 0,
-            "note": "fault injection is not implemented yet; listed faults were not applied",
+            "listed": [
+                {"kind": f.kind, "uav": f.uav, "t_s": f.t_s, "params": _jsonable(f.params)}
+                for f in run.mission.faults
+            ],
+            "injected": run.faults.injected,
         },
+        "events": [e.as_dict() for e in events],
         "video": None
         if config.video is None
         else {
@@ -203,6 +218,7 @@ def finish_outputs(
         },
         "outputs": sorted([*outputs, "metrics.json"]),
     }
+    _mark_lost_shots(metrics["lighting"], events, run)
     metrics["lighting_scoring"] = _scoring_summary(run, lit)
     if lit is not None:
         for i, entry in enumerate(metrics["lighting"]):
@@ -213,3 +229,48 @@ def finish_outputs(
     metrics["timing"] = {k: round(v, 3) for k, v in sorted(timing.items())}
     written = read_metrics(write_metrics(config.out_dir / "metrics.json", metrics))
     return RunResult(status, reason, written, config.out_dir)
+
+
+OUT_OF_FORMATION = {"mpc_halted", "lost_plan_timeout", "lost_off_plan", "brake", "emergency_land"}
+"""Events after which a member no longer flies its part of the shot."""
+BACK_IN_FORMATION = {"mpc_resumed", "rejoined", "mpc_recovered"}
+
+
+def _jsonable(params) -> dict:
+    out = {}
+    for key, value in params.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            value = None if math.isnan(value) else str(value)
+        elif isinstance(value, tuple):
+            value = list(value)
+        out[key] = value
+    return out
+
+
+def _mark_lost_shots(lighting: list[dict], events, run) -> None:
+    """``shot_lost`` per segment: a member was out of the formation (halted, lost by the
+    others, braking or landing) for part of it; safety won over the shot there."""
+    out_intervals: dict[str, list[list[float]]] = {}
+    for event in events:
+        if event.uav is None:
+            continue
+        spans = out_intervals.setdefault(event.uav, [])
+        if event.kind in OUT_OF_FORMATION and (not spans or spans[-1][1] < math.inf):
+            spans.append([event.t_s, math.inf])
+        elif event.kind in BACK_IN_FORMATION and spans and spans[-1][1] == math.inf:
+            spans[-1][1] = event.t_s
+    for entry, segment in zip(lighting, run.mission.segments, strict=False):
+        out_s: dict[str, float] = {}
+        for uav, spans in out_intervals.items():
+            overlap = sum(
+                max(0.0, min(end, segment.t_end_s) - max(start, segment.t_start_s))
+                for start, end in spans
+            )
+            if overlap > 0:
+                out_s[uav] = round(overlap, 3)
+        entry["crew_out_s"] = out_s
+        entry["shot_lost"] = bool(out_s)
+        if out_s:
+            entry["shot_lost_reason"] = "out of formation: " + ", ".join(
+                f"{uav} {seconds:g} s" for uav, seconds in sorted(out_s.items())
+            )

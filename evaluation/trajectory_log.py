@@ -59,7 +59,8 @@ class TrajectoryLog:
 def plan_columns(positions_m, start_time_s: float) -> dict[str, float]:
     """Flattened plan: ``plan_t0_s`` and ``plan_{x,y,z}_{k}`` for k = 1..N, m."""
     out: dict[str, float] = {"plan_t0_s": float(start_time_s)}
-    for k, (x, y, z) in enumerate(positions_m, start=1):
+    rows = positions_m.tolist() if hasattr(positions_m, "tolist") else positions_m
+    for k, (x, y, z) in enumerate(rows, start=1):
         out[f"plan_x_{k}"] = float(x)
         out[f"plan_y_{k}"] = float(y)
         out[f"plan_z_{k}"] = float(z)

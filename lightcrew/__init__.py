@@ -1,13 +1,17 @@
 """lightcrew: a MuJoCo testbed for a flying film crew (camera leader, light followers).
 
-Importing this package selects MuJoCo's offscreen GL backend (``MUJOCO_GL=egl``) unless the
-caller chose one already: MuJoCo reads the variable when it is first imported.
+Importing this package selects MuJoCo's offscreen GL backend (``MUJOCO_GL=egl``) and one BLAS
+thread (``OPENBLAS_NUM_THREADS=1``) unless the caller chose otherwise: MuJoCo and numpy read the
+variables when they are first imported.
 """
 
 import os
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# The MPC's small linear algebra runs fastest on one BLAS thread (several threads doubled its slow
+# steps here), and batch workers would oversubscribe the cores; read when numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 __version__ = "0.1.0"
 

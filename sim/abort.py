@@ -38,6 +38,8 @@ class AbortLimits:
 
     fly_away_margin_m: float = 1.0
     fly_away_error_m: float = 2.5
+    emergency_error_m: float = 1.5
+    """MRS's emergency landing threshold: a UAV this far from its setpoint lands, m."""
     stop_on_collision: bool = True
     goal_tolerance_m: float = 2.0
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from lightcrew.errors import InputError, MissionError
 from lightcrew.paths import scenes_dir
+from lightcrew.sim.mission_overrides import APPEND_FAULTS_KEY
 from lightcrew.sim.mission_schema import TableReader, read_toml
 from lightcrew.sim.run_config import VideoConfig
 
@@ -29,6 +30,7 @@ RUN_KEYS = ("mission", "seed", "faults", "parameters", "overrides")
 NO_FAULTS = "none"
 """Built-in fault set: no faults (the mission's own ``[[fault]]`` list is emptied)."""
 MISSION_FAULTS = "mission"
+"""Built-in fault set: the mission's own ``[[fault]]`` list; ``mission+<set>`` adds a set to it."""
 """Built-in fault set: the mission's own ``[[fault]]`` list, unchanged (the default)."""
 DEFAULT_PARAMETERS = "default"
 """Built-in parameter set: no overrides (the default)."""
@@ -173,6 +175,8 @@ def _fault_sets(root: TableReader) -> dict[str, list[dict[str, Any]] | None]:
                 f"write [[faults.{name}]] with kind, uav, t_s, params as in a mission's [[fault]]",
             )
         sets[name] = faults
+    for name in [n for n in sets if n not in (NO_FAULTS, MISSION_FAULTS)]:
+        sets[f"{MISSION_FAULTS}+{name}"] = {APPEND_FAULTS_KEY: sets[name]}
     return sets
 
 
@@ -267,8 +271,11 @@ def _task(
     rid: str,
 ) -> RunTask:
     overrides = dict(parameter_sets[parameter_set])
-    if fault_sets[fault_set] is not None:
-        overrides["fault"] = fault_sets[fault_set]
+    faults = fault_sets[fault_set]
+    if isinstance(faults, dict):  # "mission+<set>": the mission's own faults and the set's
+        overrides.update(faults)
+    elif faults is not None:
+        overrides["fault"] = faults
     overrides.update(extra)
     return RunTask(
         run_id=rid,

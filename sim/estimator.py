@@ -129,6 +129,21 @@ class StateEstimator:
         self.states: list[UavState] = []
         """The latest estimate of each UAV, in fleet order."""
 
+    def set_noise(self, name: str, noise: EstimatorNoise) -> None:
+        """Give UAV ``name`` a new error model from now on (a fault): fresh biases drawn from the
+        estimator's generator, an empty latency buffer."""
+        index = next((i for i, u in enumerate(self.uavs) if u.name == name), None)
+        if index is None:
+            raise ValueError(f"no UAV {name!r} in the estimator")
+        ticks = round(noise.latency_s / self.timestep_s)
+        if noise.noiseless:
+            self._channels[index] = None
+            return
+        channel = _Channel(noise, ticks)
+        channel.position_bias = (self._rng.standard_normal(3) * noise.position_bias_std_m).tolist()
+        channel.gyro_bias = (self._rng.standard_normal(3) * noise.gyro_bias_std_rad_s).tolist()
+        self._channels[index] = channel
+
     def reset(self, data: mujoco.MjData, seed: int | None = None) -> None:
         """Restart the generator (``seed`` or the constructor's), redraw biases, refill buffers."""
         if seed is not None:

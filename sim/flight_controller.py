@@ -25,12 +25,11 @@ import enum
 import math
 from dataclasses import dataclass
 
+from lightcrew.sim import rate_loop
 from lightcrew.sim.airframe import GRAVITY_M_S2, Airframe
 from lightcrew.sim.attitude import (
     Quat,
     attitude_from_body_z,
-    attitude_rates,
-    limit_tilt,
     quat_from_yaw,
     yaw_of,
 )
@@ -120,12 +119,64 @@ class FlightController:
         )
         self._veld_alpha = _lowpass_alpha(p.mpc_veld_lp, outer_dt_s)
         self._rated_alpha = _lowpass_alpha(p.rate_d_lp, inner_dt_s)
-        self._rate_gains = (
-            (p.rate_roll_p, p.rate_pitch_p, p.rate_yaw_p),
-            (p.rate_roll_i, p.rate_pitch_i, p.rate_yaw_i),
-            (p.rate_roll_d, p.rate_pitch_d, p.rate_yaw_d),
-            (p.rate_int_lim_rp, p.rate_int_lim_yaw),
+        jx, jy, jz = airframe.inertia_kg_m2
+        mixer = tuple(v for row in airframe.mixer for v in row)
+        if len(mixer) != 16:
+            raise ValueError(f"{name}: the mixer must be 4 x 4, got {airframe.mixer!r}")
+        # Constants of the rate loop, unpacked at once by _inner (one tuple: fewer lookups).
+        self._inner_k = (
+            *self._att_gains[:2],
+            p.mc_yaw_p / p.mc_yaw_weight,
+            p.mc_yaw_weight,
+            *self._rate_max,
+            self._rated_alpha,
+            1.0 / inner_dt_s,
+            inner_dt_s,
+            p.rate_roll_p,
+            p.rate_pitch_p,
+            p.rate_yaw_p,
+            p.rate_roll_i,
+            p.rate_pitch_i,
+            p.rate_yaw_i,
+            p.rate_roll_d,
+            p.rate_pitch_d,
+            p.rate_yaw_d,
+            p.rate_int_lim_rp,
+            p.rate_int_lim_yaw,
+            jx,
+            jz - jy,
+            jy,
+            jx - jz,
+            jz,
+            jy - jx,
+            airframe.rotor_thrust_max_n,
+            *mixer,
         )
+        # Constants of the position loop, unpacked at once by _trajectory.
+        self._outer_k = (
+            p.mpc_xy_p,
+            p.mpc_z_p,
+            p.mpc_land_speed,
+            p.mpc_xy_vel_max,
+            p.mpc_z_vel_max_up,
+            p.mpc_z_vel_max_dn,
+            p.mpc_xy_vel_p_acc,
+            p.mpc_z_vel_p_acc,
+            p.mpc_xy_vel_d_acc,
+            p.mpc_z_vel_d_acc,
+            p.mpc_xy_vel_i_acc,
+            p.mpc_z_vel_i_acc,
+            p.mpc_thr_min,
+            p.mpc_thr_max,
+            p.mpc_thr_xy_marg,
+            math.cos(self._max_tilt),
+            math.sin(self._max_tilt),
+            airframe.max_collective_thrust_n,
+        )
+        self._kernel = rate_loop.kernel()
+        self._slot = rate_loop.Slot(self._inner_k) if self._kernel is not None else None
+        """The compiled rate loop's buffer, which then holds the rate loop's state (derivative,
+        previous rates, integrator) instead of ``_rate_dot``, ``_rate_prev``, ``_rate_int``."""
         self.gimbal = Gimbal(
             p.gimbal_yaw_rate_max_rad_s,
             p.gimbal_pitch_rate_max_rad_s,
@@ -157,6 +208,8 @@ class FlightController:
         self._rate_int = [0.0, 0.0, 0.0]
         self._rate_dot = [0.0, 0.0, 0.0]
         self._rate_prev: tuple[float, float, float] | None = None
+        if self._slot is not None:
+            self._slot.reset()
         self._yaw_sp = yaw
         self._hold_position = position
         self._land_still_since: float | None = None
@@ -261,6 +314,8 @@ class FlightController:
             self._outer(state)
         if self.mode is Mode.DISARMED:
             self._rate_int = [0.0, 0.0, 0.0]
+            if self._slot is not None:
+                self._slot.values[rate_loop.RATE_INT : rate_loop.OUT_RATES_SP] = (0.0, 0.0, 0.0)
             f1 = f2 = f3 = f4 = 0.0
         else:
             f1, f2, f3, f4 = self._inner(state)
@@ -337,8 +392,9 @@ class FlightController:
         prev = self._vel_prev
         if prev is not None:
             a, dt, vd = self._veld_alpha, self.outer_dt, self._vel_dot
-            for i in range(3):
-                vd[i] += a * ((v[i] - prev[i]) / dt - vd[i])
+            vd[0] += a * ((v[0] - prev[0]) / dt - vd[0])
+            vd[1] += a * ((v[1] - prev[1]) / dt - vd[1])
+            vd[2] += a * ((v[2] - prev[2]) / dt - vd[2])
         self._vel_prev = v
 
     def _trajectory(
@@ -352,7 +408,11 @@ class FlightController:
         land_xy: tuple[float, float] | None = None,
     ) -> None:
         """Position P, velocity PID, acceleration to thrust and attitude (PX4 PositionControl)."""
-        p = self.params
+        (
+            xy_p, z_p, land_speed, xy_vel_max, z_vel_max_up, z_vel_max_dn,
+            kxy, kz, dxy, dz, ixy, iz, thr_min, thr_max, thr_xy_marg,
+            cos_tilt, sin_tilt, max_thrust_n,
+        ) = self._outer_k  # fmt: skip
         g = GRAVITY_M_S2
         dt = self.outer_dt
         px, py, pz = s.position_m
@@ -365,14 +425,14 @@ class FlightController:
         self._yaw_rate_ff = yaw_rate or 0.0
         # --- position P → velocity setpoint
         if land_xy is not None:
-            vsx = p.mpc_xy_p * (land_xy[0] - px)
-            vsy = p.mpc_xy_p * (land_xy[1] - py)
-            vsz = -p.mpc_land_speed
+            vsx = xy_p * (land_xy[0] - px)
+            vsy = xy_p * (land_xy[1] - py)
+            vsz = -land_speed
         elif pos_sp is not None:
             fx, fy, fz = vel_sp if vel_sp is not None else (0.0, 0.0, 0.0)
-            vsx = fx + p.mpc_xy_p * (pos_sp[0] - px)
-            vsy = fy + p.mpc_xy_p * (pos_sp[1] - py)
-            vsz = fz + p.mpc_z_p * (pos_sp[2] - pz)
+            vsx = fx + xy_p * (pos_sp[0] - px)
+            vsy = fy + xy_p * (pos_sp[1] - py)
+            vsz = fz + z_p * (pos_sp[2] - pz)
         elif vel_sp is not None:
             vsx, vsy, vsz = vel_sp
         else:
@@ -381,20 +441,14 @@ class FlightController:
         vint = self._vel_int
         if vsx is not None:
             h = math.hypot(vsx, vsy)
-            if h > p.mpc_xy_vel_max:
-                vsx, vsy = vsx * p.mpc_xy_vel_max / h, vsy * p.mpc_xy_vel_max / h
-            vsz = max(-p.mpc_z_vel_max_dn, min(p.mpc_z_vel_max_up, vsz))
+            if h > xy_vel_max:
+                vsx, vsy = vsx * xy_vel_max / h, vsy * xy_vel_max / h
+            vsz = max(-z_vel_max_dn, min(z_vel_max_up, vsz))
             self.velocity_setpoint = (vsx, vsy, vsz)
             # --- velocity PID → acceleration
             ex, ey, ez = vsx - vx, vsy - vy, vsz - vz
             vd = self._vel_dot
             vint[2] = max(-g, min(g, vint[2]))
-            kxy, kz, dxy, dz = (
-                p.mpc_xy_vel_p_acc,
-                p.mpc_z_vel_p_acc,
-                p.mpc_xy_vel_d_acc,
-                p.mpc_z_vel_d_acc,
-            )
             ax += kxy * ex + vint[0] - dxy * vd[0]
             ay += kxy * ey + vint[1] - dxy * vd[1]
             az += kz * ez + vint[2] - dz * vd[2]
@@ -403,17 +457,23 @@ class FlightController:
             ex = ey = ez = 0.0
         # --- acceleration → thrust vector (normalised to the maximum collective thrust)
         n = math.sqrt(ax * ax + ay * ay + g * g)
-        bx, by, bz = limit_tilt(ax / n, ay / n, g / n, self._max_tilt)
+        bx, by, bz = ax / n, ay / n, g / n
+        if not bz >= cos_tilt:  # limit_tilt, written out
+            h = math.hypot(bx, by)
+            if h < 1e-9:
+                bx, by, bz = 0.0, 0.0, 1.0
+            else:
+                k = sin_tilt / h
+                bx, by, bz = bx * k, by * k, cos_tilt
         hover = self.hover_thrust
-        thr = max(p.mpc_thr_min, hover * (1.0 + az / g) / bz)
+        thr = max(thr_min, hover * (1.0 + az / g) / bz)
         tx, ty, tz = bx * thr, by * thr, bz * thr
         # Vertical anti-windup: no integration towards a saturated vertical thrust.
-        if (tz <= p.mpc_thr_min and ez <= 0.0) or (tz >= p.mpc_thr_max and ez >= 0.0):
+        if (tz <= thr_min and ez <= 0.0) or (tz >= thr_max and ez >= 0.0):
             ez = 0.0
         # Vertical priority with a horizontal margin.
-        thr_max = p.mpc_thr_max
         txy = math.hypot(tx, ty)
-        margin = min(txy, p.mpc_thr_xy_marg)
+        margin = min(txy, thr_xy_marg)
         tz = min(tz, math.sqrt(thr_max * thr_max - margin * margin))
         txy_max = math.sqrt(max(0.0, thr_max * thr_max - tz * tz))
         if txy > txy_max:
@@ -423,72 +483,191 @@ class FlightController:
             gain = g / hover
             px_, py_ = tx * gain, ty * gain
             if ax * ax + ay * ay > px_ * px_ + py_ * py_:
-                arw = 2.0 / p.mpc_xy_vel_p_acc
+                arw = 2.0 / kxy
                 ex -= arw * (ax - px_)
                 ey -= arw * (ay - py_)
-            vint[0] += p.mpc_xy_vel_i_acc * ex * dt
-            vint[1] += p.mpc_xy_vel_i_acc * ey * dt
-            vint[2] += p.mpc_z_vel_i_acc * ez * dt
+            vint[0] += ixy * ex * dt
+            vint[1] += ixy * ey * dt
+            vint[2] += iz * ez * dt
         # --- thrust vector + yaw → attitude setpoint
         norm = math.sqrt(tx * tx + ty * ty + tz * tz)
         self._thrust_z = tz
         self.attitude_setpoint = attitude_from_body_z(tx / norm, ty / norm, tz / norm, self._yaw_sp)
-        self.thrust_setpoint_n = norm * self.airframe.max_collective_thrust_n
+        self.thrust_setpoint_n = norm * max_thrust_n
 
     def _inner(self, s: UavState) -> tuple[float, float, float, float]:
-        """Attitude P and body-rate PID, then allocation (PX4 AttitudeControl + RateControl)."""
-        p = self.params
+        """Attitude P and body-rate PID, then allocation (PX4 AttitudeControl + RateControl):
+        the compiled rate loop (:mod:`lightcrew.sim.rate_loop`) when there is one, else
+        :meth:`_inner_python`; the two give the same bits."""
+        slot = self._slot
+        if slot is None:
+            return self._inner_python(s)
+        b = slot.values
+        sp = self._setpoint
+        if self.mode is Mode.OFFBOARD and isinstance(sp, RatesSetpoint):
+            b[0:17] = (
+                *s.quaternion,
+                *s.body_rates_rad_s,
+                *self.attitude_setpoint,
+                sp.thrust_n,
+                self._yaw_rate_ff,
+                1.0,
+                *sp.body_rates_rad_s,
+            )
+        else:
+            b[0:14] = (
+                *s.quaternion,
+                *s.body_rates_rad_s,
+                *self.attitude_setpoint,
+                self.thrust_setpoint_n,
+                self._yaw_rate_ff,
+                0.0,
+            )
+        self._kernel(slot.pointer)
+        rp, rq, rr, f0, f1, f2, f3 = b[27:34]
+        self.rates_setpoint = (rp, rq, rr)
+        return f0, f1, f2, f3
+
+    def _inner_python(self, s: UavState) -> tuple[float, float, float, float]:
+        """:meth:`_inner` in Python, on local floats (it runs at 500 Hz per UAV): the attitude law
+        is :func:`lightcrew.sim.attitude.attitude_rates` and the allocation
+        :meth:`lightcrew.sim.airframe.Airframe.allocate`, operation for operation, so the result
+        is bit-identical to calling them (``tests/test_fc_fused.py`` checks it)."""
+        (
+            kr, kp, ky_w, yaw_weight, mr, mp, my,
+            rd_alpha, inv_dt, dt,
+            kpx, kpy, kpz, kix, kiy, kiz, kdx, kdy, kdz, lim_rp, lim_y,
+            jx, jyz, jy, jzx, jz, jxy,
+            fmax, m00, m01, m02, m03, m10, m11, m12, m13,
+            m20, m21, m22, m23, m30, m31, m32, m33,
+        ) = self._inner_k  # fmt: skip
+        w, x, y, z = s.quaternion
+        wx, wy, wz = s.body_rates_rad_s
         sp = self._setpoint
         if self.mode is Mode.OFFBOARD and isinstance(sp, RatesSetpoint):
             rsp = sp.body_rates_rad_s
             thrust = sp.thrust_n
         else:
-            rsp = attitude_rates(
-                s.quaternion,
-                self.attitude_setpoint,
-                self._att_gains,
-                p.mc_yaw_weight,
-                self._yaw_rate_ff,
-                self._rate_max,
-            )
+            # --- attitude P (attitude_rates)
+            dw, dx, dy, dz = self.attitude_setpoint
+            ex = 2.0 * (x * z + w * y)
+            ey = 2.0 * (y * z - w * x)
+            ez = 1.0 - 2.0 * (x * x + y * y)
+            fx = 2.0 * (dx * dz + dw * dy)
+            fy = 2.0 * (dy * dz - dw * dx)
+            fz = 1.0 - 2.0 * (dx * dx + dy * dy)
+            rw = 1.0 + ex * fx + ey * fy + ez * fz
+            if rw < 1e-6:
+                aw, ax, ay, az = dw, dx, dy, dz
+            else:
+                cx, cy, cz = ey * fz - ez * fy, ez * fx - ex * fz, ex * fy - ey * fx
+                n = 1.0 / math.sqrt(rw * rw + cx * cx + cy * cy + cz * cz)
+                rw, cx, cy, cz = rw * n, cx * n, cy * n, cz * n
+                aw = rw * w - cx * x - cy * y - cz * z
+                ax = rw * x + cx * w + cy * z - cz * y
+                ay = rw * y - cx * z + cy * w + cz * x
+                az = rw * z + cx * y - cy * x + cz * w
+            mw = aw * dw + ax * dx + ay * dy + az * dz
+            mz = aw * dz - ax * dy + ay * dx - az * dw
+            if mw < 0.0:
+                mw, mz = -mw, -mz
+            mw = 1.0 if mw > 1.0 else mw
+            mz = 1.0 if mz > 1.0 else (-1.0 if mz < -1.0 else mz)
+            yw = math.cos(yaw_weight * math.acos(mw))
+            yz = math.sin(yaw_weight * math.asin(mz))
+            tw = aw * yw - az * yz
+            tx = ax * yw + ay * yz
+            ty = ay * yw - ax * yz
+            tz = az * yw + aw * yz
+            sign = 2.0 if w * tw + x * tx + y * ty + z * tz >= 0.0 else -2.0
+            rp = kr * sign * (w * tx - x * tw - y * tz + z * ty)
+            rq = kp * sign * (w * ty + x * tz - y * tw - z * tx)
+            rr = ky_w * sign * (w * tz - x * ty + y * tx - z * tw)
+            ff = self._yaw_rate_ff
+            if ff:
+                rp += 2.0 * (x * z - w * y) * ff
+                rq += 2.0 * (y * z + w * x) * ff
+                rr += (1.0 - 2.0 * (x * x + y * y)) * ff
+            rp = mr if rp > mr else (-mr if rp < -mr else rp)
+            rq = mp if rq > mp else (-mp if rq < -mp else rq)
+            rr = my if rr > my else (-my if rr < -my else rr)
+            rsp = (rp, rq, rr)
             thrust = self.thrust_setpoint_n
         self.rates_setpoint = rsp
-        wx, wy, wz = s.body_rates_rad_s
         ex, ey, ez = rsp[0] - wx, rsp[1] - wy, rsp[2] - wz
-        # Rate derivative on the measurement, low-passed.
+        # --- rate derivative on the measurement, low-passed
         rd = self._rate_dot
         prev = self._rate_prev
         if prev is not None:
-            a, inv_dt = self._rated_alpha, 1.0 / self.inner_dt
-            rd[0] += a * ((wx - prev[0]) * inv_dt - rd[0])
-            rd[1] += a * ((wy - prev[1]) * inv_dt - rd[1])
-            rd[2] += a * ((wz - prev[2]) * inv_dt - rd[2])
+            rd[0] += rd_alpha * ((wx - prev[0]) * inv_dt - rd[0])
+            rd[1] += rd_alpha * ((wy - prev[1]) * inv_dt - rd[1])
+            rd[2] += rd_alpha * ((wz - prev[2]) * inv_dt - rd[2])
         self._rate_prev = (wx, wy, wz)
         ri = self._rate_int
-        (kpx, kpy, kpz), (kix, kiy, kiz), (kdx, kdy, kdz), (lim_rp, lim_y) = self._rate_gains
         alx = kpx * ex + ri[0] - kdx * rd[0]
         aly = kpy * ey + ri[1] - kdy * rd[1]
         alz = kpz * ez + ri[2] - kdz * rd[2]
-        jx, jy, jz = self.airframe.inertia_kg_m2
         # τ = J·α + ω × (J·ω)
-        alloc = self.airframe.allocate(
-            thrust,
-            jx * alx + (jz - jy) * wy * wz,
-            jy * aly + (jx - jz) * wz * wx,
-            jz * alz + (jy - jx) * wx * wy,
-        )
-        # Integrate, except towards a torque the mixer could not deliver.
-        dt = self.inner_dt
-        if alloc.roll_pitch_scale >= 1.0 or ex * alx < 0.0:
+        tx = jx * alx + jyz * wy * wz
+        ty = jy * aly + jzx * wz * wx
+        tz = jz * alz + jxy * wx * wy
+        # --- allocation (Airframe.allocate): roll and pitch first, then collective, yaw last
+        r0 = m01 * tx + m02 * ty
+        r1 = m11 * tx + m12 * ty
+        r2 = m21 * tx + m22 * ty
+        r3 = m31 * tx + m32 * ty
+        spread = max(r0, r1, r2, r3) - min(r0, r1, r2, r3)
+        rp_scale = 1.0
+        if spread > fmax:
+            rp_scale = fmax / spread
+            r0, r1, r2, r3 = r0 * rp_scale, r1 * rp_scale, r2 * rp_scale, r3 * rp_scale
+        u0 = m00 * thrust + r0
+        u1 = m10 * thrust + r1
+        u2 = m20 * thrust + r2
+        u3 = m30 * thrust + r3
+        low, high = -min(u0, u1, u2, u3), fmax - max(u0, u1, u2, u3)
+        shift = low if low > 0.0 else (high if high < 0.0 else 0.0)
+        if shift:
+            u0, u1, u2, u3 = u0 + shift, u1 + shift, u2 + shift, u3 + shift
+        y0, y1, y2, y3 = m03 * tz, m13 * tz, m23 * tz, m33 * tz
+        ys = 1.0
+        if y0 > 0.0:
+            if u0 + y0 > fmax:
+                ys = min(ys, max(0.0, (fmax - u0) / y0))
+        elif y0 < 0.0 and u0 + y0 < 0.0:
+            ys = min(ys, max(0.0, u0 / -y0))
+        if y1 > 0.0:
+            if u1 + y1 > fmax:
+                ys = min(ys, max(0.0, (fmax - u1) / y1))
+        elif y1 < 0.0 and u1 + y1 < 0.0:
+            ys = min(ys, max(0.0, u1 / -y1))
+        if y2 > 0.0:
+            if u2 + y2 > fmax:
+                ys = min(ys, max(0.0, (fmax - u2) / y2))
+        elif y2 < 0.0 and u2 + y2 < 0.0:
+            ys = min(ys, max(0.0, u2 / -y2))
+        if y3 > 0.0:
+            if u3 + y3 > fmax:
+                ys = min(ys, max(0.0, (fmax - u3) / y3))
+        elif y3 < 0.0 and u3 + y3 < 0.0:
+            ys = min(ys, max(0.0, u3 / -y3))
+        f0, f1, f2, f3 = u0 + ys * y0, u1 + ys * y1, u2 + ys * y2, u3 + ys * y3
+        # --- integrate, except towards a torque the mixer could not deliver
+        if rp_scale >= 1.0 or ex * alx < 0.0:
             v = ri[0] + kix * ex * dt
             ri[0] = lim_rp if v > lim_rp else (-lim_rp if v < -lim_rp else v)
-        if alloc.roll_pitch_scale >= 1.0 or ey * aly < 0.0:
+        if rp_scale >= 1.0 or ey * aly < 0.0:
             v = ri[1] + kiy * ey * dt
             ri[1] = lim_rp if v > lim_rp else (-lim_rp if v < -lim_rp else v)
-        if alloc.yaw_scale >= 1.0 or ez * alz < 0.0:
+        if ys >= 1.0 or ez * alz < 0.0:
             v = ri[2] + kiz * ez * dt
             ri[2] = lim_y if v > lim_y else (-lim_y if v < -lim_y else v)
-        return alloc.f1, alloc.f2, alloc.f3, alloc.f4
+        return (
+            fmax if f0 > fmax else (0.0 if f0 < 0.0 else f0),
+            fmax if f1 > fmax else (0.0 if f1 < 0.0 else f1),
+            fmax if f2 > fmax else (0.0 if f2 < 0.0 else f2),
+            fmax if f3 > fmax else (0.0 if f3 < 0.0 else f3),
+        )
 
     # ----------------------------------------------------------------------------- modes
 

@@ -15,6 +15,8 @@ import math
 from lightcrew.sim.attitude import Quat
 from lightcrew.sim.setpoints import GimbalSetpoint, wrap_angle
 
+_TAU = 2 * math.pi
+
 
 class Gimbal:
     """Target state and joint solution of one UAV's gimbal."""
@@ -50,26 +52,29 @@ class Gimbal:
     def update(self, q: Quat, dt: float) -> tuple[float, float]:
         """Advance the target by ``dt`` s; return the joint angles (yaw, pitch) for attitude q."""
         sp = self.setpoint
+        pi, tau = math.pi, _TAU
         step_yaw, step_pitch = self.yaw_rate_max * dt, self.pitch_rate_max * dt
+        yaw, pitch = self.yaw, self.pitch
+        # (a + pi) % tau - pi is wrap_angle(a), written out: this runs at 100 Hz per UAV.
         if sp.yaw_rad is not None:
-            self.yaw += max(-step_yaw, min(step_yaw, wrap_angle(sp.yaw_rad - self.yaw)))
+            yaw += max(-step_yaw, min(step_yaw, (sp.yaw_rad - yaw + pi) % tau - pi))
         elif sp.yaw_rate_rad_s is not None:
-            self.yaw += max(-step_yaw, min(step_yaw, sp.yaw_rate_rad_s * dt))
-        self.yaw = wrap_angle(self.yaw)
+            yaw += max(-step_yaw, min(step_yaw, sp.yaw_rate_rad_s * dt))
+        self.yaw = yaw = (yaw + pi) % tau - pi
         if sp.pitch_rad is not None:
-            self.pitch += max(-step_pitch, min(step_pitch, sp.pitch_rad - self.pitch))
+            pitch += max(-step_pitch, min(step_pitch, sp.pitch_rad - pitch))
         elif sp.pitch_rate_rad_s is not None:
-            self.pitch += max(-step_pitch, min(step_pitch, sp.pitch_rate_rad_s * dt))
-        self.pitch = max(self.pitch_min, min(self.pitch_max, self.pitch))
+            pitch += max(-step_pitch, min(step_pitch, sp.pitch_rate_rad_s * dt))
+        self.pitch = pitch = max(self.pitch_min, min(self.pitch_max, pitch))
         # Optical axis in the world, then in body axes (Rᵀ d).
-        cp = math.cos(self.pitch)
-        dx, dy, dz = cp * math.cos(self.yaw), cp * math.sin(self.yaw), math.sin(self.pitch)
+        cp = math.cos(pitch)
+        dx, dy, dz = cp * math.cos(yaw), cp * math.sin(yaw), math.sin(pitch)
         w, x, y, z = q
         bx = (1 - 2 * (y * y + z * z)) * dx + 2 * (x * y + w * z) * dy + 2 * (x * z - w * y) * dz
         by = 2 * (x * y - w * z) * dx + (1 - 2 * (x * x + z * z)) * dy + 2 * (y * z + w * x) * dz
         bz = 2 * (x * z + w * y) * dx + 2 * (y * z - w * x) * dy + (1 - 2 * (x * x + y * y)) * dz
         h = math.hypot(bx, by)
         if h > 1e-6:  # at the zenith or nadir the yaw joint keeps its angle
-            self.joint_yaw += wrap_angle(math.atan2(by, bx) - self.joint_yaw)
+            self.joint_yaw += (math.atan2(by, bx) - self.joint_yaw + pi) % tau - pi
         self.joint_pitch = max(self.pitch_min, min(self.pitch_max, math.atan2(bz, h)))
         return self.joint_yaw, self.joint_pitch

@@ -42,6 +42,7 @@ from lightcrew.sim.mission_types import (
     Mission,
     Segment,
 )
+from lightcrew.sim.run_config import MAX_SEED
 from lightcrew.sim.scene import SceneInfo, load_scene
 
 __all__ = [
@@ -95,6 +96,8 @@ def load_mission_table(
     name = header.string("name")
     scene_ref = header.string("scene")
     seed = header.integer("seed", default=0, minimum=0)
+    if seed > MAX_SEED:
+        raise header.error("seed", f"must be <= {MAX_SEED}, got {seed}", "use a smaller seed")
     hold_s = header.number("hold_s", default=0.0, minimum=0.0, unit="s")
 
     times_s, positions_m = read_waypoints(root)

@@ -2,26 +2,30 @@
 
 An override ``"mpc.alpha" = 2.0`` sets ``alpha`` in the mission's ``[mpc]`` table (creating the
 table when the file has none), ``"segment[1].target_lux" = 80.0`` a field of the second
-``[[segment]]``, ``"fault" = [...]`` replaces the whole ``[[fault]]`` list. The edited table is
-then validated by the mission loader itself, so a bad override gets the loader's error naming
-the field, the fix and that the value came from an override.
+``[[segment]]``, ``"fault" = [...]`` replaces the whole ``[[fault]]`` list and
+``"fault+" = [...]`` appends to it. The edited table is then validated by the mission loader
+itself, so a bad override gets the loader's error naming the field, the fix and that the value
+came from an override.
 """
 
 from __future__ import annotations
 
 import copy
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import mujoco
 
 from lightcrew.errors import MissionError
+from lightcrew.sim.fault_schema import FaultSpecError, parse_fault_spec
 from lightcrew.sim.mission import Mission, load_mission_table
 from lightcrew.sim.mission_schema import read_toml
 from lightcrew.sim.scene import SceneInfo
 
+APPEND_FAULTS_KEY = "fault+"
+"""Override key whose list of fault tables is appended to the mission's own ``[[fault]]`` list."""
 _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
 
 
@@ -109,7 +113,12 @@ def load_mission_with_overrides(
     'mpc.alpha')``).
     """
     file = Path(path)
+    overrides = dict(overrides)
+    appended = overrides.pop(APPEND_FAULTS_KEY, None)
     table = apply_overrides(read_toml(file), overrides, file)
+    if appended is not None:
+        own = table.get("fault", [])
+        table["fault"] = [*own, *appended] if isinstance(own, list) else own
     try:
         return load_mission_table(table, file)
     except MissionError as error:
@@ -118,4 +127,37 @@ def load_mission_with_overrides(
             raise
         raise MissionError(
             error.file, error.field, f"{error.problem} (value from the override {key!r})", error.fix
+        ) from None
+
+
+def load_mission_with_faults(
+    path: str | Path, fault_specs: Sequence[str]
+) -> tuple[Mission, SceneInfo, mujoco.MjModel]:
+    """Load the mission at ``path`` with the ``--fault`` texts appended to its ``[[fault]]`` list.
+
+    A malformed text or a fault the mission refuses raises a MissionError naming the text.
+    """
+    file = Path(path)
+    table = read_toml(file)
+    own = table.get("fault", [])
+    if not isinstance(own, list):
+        return load_mission_table(table, file)  # the loader names the malformed field
+    extra = []
+    for text in fault_specs:
+        try:
+            extra.append(parse_fault_spec(text))
+        except FaultSpecError as error:
+            raise MissionError(
+                file, "--fault", str(error), "write KIND[:UAV]@T_S[,NAME=VALUE]... (docs/faults.md)"
+            ) from None
+    table = {**table, "fault": [*own, *extra]}
+    try:
+        return load_mission_table(table, file)
+    except MissionError as error:
+        match = re.match(r"fault\[(\d+)\]", error.field or "")
+        if match is None or int(match.group(1)) < len(own):
+            raise
+        text = fault_specs[int(match.group(1)) - len(own)]
+        raise MissionError(
+            error.file, error.field, f"{error.problem} (from --fault {text!r})", error.fix
         ) from None

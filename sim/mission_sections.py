@@ -20,6 +20,8 @@ from lightcrew.controllers.params import MPCParams
 from lightcrew.errors import MissionError
 from lightcrew.paths import scenes_dir
 from lightcrew.sim import photometry
+from lightcrew.sim.fault_schema import FAULT_KINDS as FAULT_KIND_TABLE
+from lightcrew.sim.fault_schema import check_fault_params, check_fault_uav
 from lightcrew.sim.mission_schema import TableReader, suggestion
 from lightcrew.sim.mission_types import (
     DEFAULT_KEY_FILL_RATIO,
@@ -62,6 +64,7 @@ FORMATION_KEYS = (
     "side_angle_deg",
     "back_elevation_deg",
     "light_height_offset_m",
+    "dimming",
 )
 FAULT_KEYS = ("kind", "uav", "t_s", "params")
 
@@ -175,7 +178,15 @@ def read_formation(root: TableReader) -> Formation:
         ),
         aspect_ratio=table.number("aspect_ratio", 4.0 / 3.0, positive=True),
         geometry=geometry,
+        dimming=_flag(table, "dimming", True),
     )
+
+
+def _flag(table: TableReader, key: str, default: bool) -> bool:
+    value = table.table.get(key, default)
+    if not isinstance(value, bool):
+        raise table.error(key, f"expected true or false, got {value!r}", f"write `{key} = true`")
+    return value
 
 
 def read_segments(
@@ -328,20 +339,8 @@ def read_faults(root: TableReader, formation: Formation, end_time_s: float) -> t
                 f"use a time <= {end_time_s} s",
             )
         uav = block.optional_string("uav", choices=uav_names)
-        params = block.subtable("params")
-        for key, value in params.table.items():
-            _check_fault_param(params, key, value)
-        faults.append(
-            Fault(kind=kind, t_s=t_s, uav=uav, params=types.MappingProxyType(dict(params.table)))
-        )
+        spec = FAULT_KIND_TABLE[kind]
+        check_fault_uav(spec, uav, block, LEADER)
+        params = check_fault_params(spec, block.subtable("params"))
+        faults.append(Fault(kind=kind, t_s=t_s, uav=uav, params=types.MappingProxyType(params)))
     return tuple(faults)
-
-
-def _check_fault_param(table: TableReader, key: str, value: Any) -> None:
-    if isinstance(value, str | bool):
-        return
-    if isinstance(value, list):
-        for item in value:
-            table.check_number(key, item)
-        return
-    table.check_number(key, value)

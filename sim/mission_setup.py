@@ -98,8 +98,14 @@ def mpc_obstacle_map(scene_model, scene: SceneInfo, r_a_m: float) -> ObstacleMap
     return ObstacleMap.from_model(scene_model)
 
 
-def build_mpc(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> FormationMPC:
-    """The formation MPC of the mission (its MPCParams, roles, lights and camera)."""
+def build_mpc(
+    mission: Mission,
+    scene: SceneInfo,
+    obstacle_map: ObstacleMap,
+    rng: np.random.Generator | None = None,
+) -> FormationMPC:
+    """The formation MPC of the mission (its MPCParams, roles, lights and camera); ``rng``
+    draws the plan exchange's faults (lost messages, neighbour noise)."""
     formation = mission.formation
     return FormationMPC(
         mission.mpc,
@@ -112,6 +118,7 @@ def build_mpc(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> 
         geometry=formation.geometry,
         hull_reach_m=hull_reach_m(),
         height_limits_m=(float(scene.interior_min_m[2]), float(scene.interior_max_m[2])),
+        rng=rng,
     )
 
 

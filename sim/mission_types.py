@@ -19,19 +19,10 @@ from lightcrew.controllers.formation import TECHNIQUES as TECHNIQUES
 from lightcrew.controllers.formation import FormationGeometry
 from lightcrew.controllers.params import MPCParams
 from lightcrew.sim import photometry
+from lightcrew.sim.fault_schema import FAULT_KINDS as FAULT_KIND_TABLE
 
-FAULT_KINDS = (
-    "follower_stop",
-    "drop_out",
-    "land",
-    "setpoint_loss",
-    "plan_drop",
-    "localisation_noise",
-    "map_perturbation",
-    "gust",
-    "motor_loss",
-    "solver_failure",
-)
+FAULT_KINDS = tuple(FAULT_KIND_TABLE)
+"""Kinds of ``[[fault]]`` (lightcrew.sim.fault_schema has their parameters)."""
 LEADER = "leader"
 """Name of the camera UAV in ``[[fault]] uav``; followers are named by their role."""
 
@@ -49,6 +40,7 @@ LIMIT_FIELDS = (
     "w_max_m_s",
     "curvature_max_1_m",
     "gimbal_rate_max_rad_s",
+    "view_margin_deg",
 )
 TIME_TOLERANCE_S = 1e-6
 """Segment boundaries closer than this are treated as equal, s."""
@@ -146,6 +138,8 @@ class Formation:
     exponent: spot falloff exponent n of cos^n, unitless.
     fov_horizontal_deg: camera horizontal field of view, deg; aspect_ratio: width / height.
     geometry: role angles and heights (lightcrew.controllers.formation.FormationGeometry).
+    dimming: set each light's intensity in flight for its planned lux, intensity_cd its maximum
+        (lightcrew.sim.light_dimmer).
     """
 
     followers: tuple[str, ...]
@@ -155,6 +149,7 @@ class Formation:
     fov_horizontal_deg: float = 90.0
     aspect_ratio: float = 4.0 / 3.0
     geometry: FormationGeometry = field(default_factory=FormationGeometry)
+    dimming: bool = True
 
     @property
     def fov_vertical_deg(self) -> float:
@@ -165,10 +160,11 @@ class Formation:
 
 @dataclass(frozen=True)
 class Fault:
-    """A fault to inject (acted on by a later issue): ``kind`` at ``t_s`` on ``uav``.
+    """A fault to inject: ``kind`` at ``t_s`` on ``uav`` (docs/faults.md).
 
     uav: ``"leader"``, a follower role, or None for the whole fleet / the world.
-    params: kind-specific values (numbers, strings, booleans or arrays of numbers).
+    params: the kind's parameters, checked and with defaults filled (numbers in the units of
+    their names, strings, or (x, y, z) tuples), see :data:`lightcrew.sim.fault_schema.FAULT_KINDS`.
     """
 
     kind: str

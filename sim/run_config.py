@@ -8,6 +8,9 @@ from pathlib import Path
 
 from lightcrew.sim.abort import AbortLimits
 
+MAX_SEED = 2**63 - 1
+"""Largest seed accepted (numpy's generators take any int; a bound keeps files sane)."""
+
 
 @dataclass(frozen=True)
 class VideoConfig:
@@ -65,8 +68,8 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out_dir", Path(self.out_dir))
-        if self.seed is not None and self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.seed is not None and not 0 <= self.seed <= MAX_SEED:
+            raise ValueError(f"seed must be in [0, {MAX_SEED}], got {self.seed}")
         if not (math.isfinite(self.metrics_hz) and self.metrics_hz > 0):
             raise ValueError(f"metrics_hz must be > 0, got {self.metrics_hz}")
         if self.duration_s is not None and not self.duration_s > 0:

@@ -12,7 +12,11 @@ while flying, the 10 Hz sample records the camera and lights at each segment's s
 (no rendering in the loop); the end of the run renders and scores them. Scoring needs offscreen
 GL: a run with scoring on fails before flying when there is none.
 
-Faults listed in the mission are not injected yet (a later issue); metrics.json says so.
+Faults (:mod:`lightcrew.sim.fault_injector`, docs/faults.md) are injected at the outer rate;
+the crew's detections and reactions, the flight controllers' mode changes and the injections
+form the run's event timeline (``events`` in metrics.json). A UAV that lands because of a fault
+touches down without a collision being counted (a ``touchdown`` event); MRS's emergency
+threshold (``AbortLimits.emergency_error_m``) lands a UAV that is that far from its setpoint.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import datetime as _dt
 import math
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,11 +53,14 @@ from lightcrew.evaluation.metrics_json import write_metrics
 from lightcrew.evaluation.trajectory_log import TrajectoryLog, cost_columns, plan_columns
 from lightcrew.sim.abort import RunAbortError, check_finite, check_fly_away
 from lightcrew.sim.attitude import yaw_of
+from lightcrew.sim.fault_injector import FaultInjector, RunEvent
 from lightcrew.sim.fleet import Fleet
 from lightcrew.sim.flight_controller import Mode
+from lightcrew.sim.light_dimmer import LightDimmer
 from lightcrew.sim.loop import Simulation
 from lightcrew.sim.mission import Mission, load_mission_and_scene
 from lightcrew.sim.mission_setup import build_mpc, crew_names, fleet_specs, mpc_obstacle_map
+from lightcrew.sim.photometry import candela_from_diffuse
 from lightcrew.sim.render import RenderBackendError, check_gl_backend
 from lightcrew.sim.run_config import RunConfig
 from lightcrew.sim.scene import SceneInfo
@@ -103,6 +111,16 @@ def gimbal_world_yaw(state) -> float:
     return math.atan2(wy, wx)
 
 
+def mpc_state(state) -> UAVState:
+    """The MPC's view of one estimate: position, heading of travel, gimbal yaw, velocity."""
+    return UAVState(
+        np.array(state.position_m),
+        travel_heading(state),
+        gimbal_world_yaw(state),
+        np.array(state.velocity_m_s),  # plans start from it, within the acceleration limits
+    )
+
+
 def travel_heading(state, min_speed_m_s: float = TRAVEL_HEADING_MIN_SPEED_M_S) -> float:
     """Heading of travel θ of the arc model: the horizontal velocity's direction when moving
     faster than ``min_speed_m_s``, else the body yaw (at rest the two agree by design)."""
@@ -125,7 +143,9 @@ class MissionRun:
         self.timing: dict[str, float] = {}
         started = time.perf_counter()
         self.obstacle_map = mpc_obstacle_map(scene_model, scene, mission.mpc.r_a_m)
-        self.mpc = build_mpc(mission, scene, self.obstacle_map)
+        self.mpc = build_mpc(
+            mission, scene, self.obstacle_map, rng=np.random.default_rng([self.seed, 1])
+        )
         self.names = crew_names(mission, self.mpc)
         self.fleet = Fleet.build(
             fleet_specs(mission, scene, self.obstacle_map), scene=mission.scene_path
@@ -138,6 +158,22 @@ class MissionRun:
         self.model, self.data = self.fleet.model, self.sim.data
         self.leader = self.fleet.uav(self.names.fleet[0])
         self.followers = [self.fleet.uav(n) for n in self.names.followers]
+        self.faults = FaultInjector(
+            mission.faults,
+            mpc=self.mpc,
+            obstacle_map=self.obstacle_map,
+            controllers=[self.sim.controller(n) for n in self.names.fleet],
+            uavs=[self.fleet.uav(n) for n in self.names.fleet],
+            fleet_names=self.names.fleet,
+            mpc_names=self.names.mpc,
+            estimator=self.sim.estimator,
+            model=self.model,
+            rng=np.random.default_rng([self.seed, 2]),
+            to_mpc_state=mpc_state,
+        )
+        self._offboard_started = False
+        self.run_events: list[RunEvent] = []
+        """Events the runner itself records (touchdowns, emergencies); see :meth:`events`."""
         half_h, half_v = half_angles_rad(
             mission.formation.fov_horizontal_deg, mission.formation.aspect_ratio
         )
@@ -167,6 +203,14 @@ class MissionRun:
         )
         self.log = TrajectoryLog(self.names.fleet)
         self.lighting = LightingSampler(mission)
+        self.dimmer = LightDimmer(
+            self.model,
+            mission,
+            scene,
+            self.names.followers,
+            [u.light_id for u in self.followers],
+            self.leader.camera_id,
+        )
         self._light_handles = [
             (role, uav.light_id, uav.body_id)
             for role, uav in zip(self.names.followers, self.followers, strict=True)
@@ -184,6 +228,8 @@ class MissionRun:
             "metrics_s",
             "logging_s",
             "rerun_s",
+            "dimmer_s",
+            "faults_s",
             "loop_s",
         ):
             self.timing[key] = 0.0
@@ -221,17 +267,17 @@ class MissionRun:
     def _control(self, sim: Simulation) -> None:
         started = time.perf_counter()
         states = {
-            mpc_name: UAVState(
-                np.array(s.position_m),
-                travel_heading(s),
-                gimbal_world_yaw(s),
-                np.array(s.velocity_m_s),  # plans start from it, within the acceleration limits
-            )
-            for mpc_name, s in zip(self.names.mpc, sim.states(), strict=True)
+            mpc_name: mpc_state(s) for mpc_name, s in zip(self.names.mpc, sim.states(), strict=True)
         }
         result = self.mpc.step(sim.time_s, states)
         self.step_results.append(result)
         self.link.update(result.plans)
+        self.faults.after_control()
+        out = self.mpc.halted | set(self.mpc.monitor.lost)
+        flown = zip(self.mpc.followers, self.mpc.roles, strict=True)
+        roles = [None if name in out else role for name, role in flown]
+        if tuple(roles) != self.dimmer.roles:
+            self.dimmer.set_roles(roles)
         for solve in result.solves:
             if solve.problem in ("leader_position", "follower_position"):
                 fleet_name = self.names.fleet[self.names.mpc.index(solve.uav)]
@@ -243,20 +289,68 @@ class MissionRun:
     def _stream(self, sim: Simulation) -> None:
         started = time.perf_counter()
         t = sim.time_s
+        cut = self.faults.cut_streams
         for mpc_name, fleet_name, fc in zip(
             self.names.mpc, self.names.fleet, sim.controllers, strict=True
         ):
+            if fleet_name in cut:
+                self._setpoints.pop(fleet_name, None)  # no setpoint: no setpoint error either
+                continue
             trajectory, gimbal = self.link.setpoints(mpc_name, t)
             fc.submit(trajectory)
             fc.submit_gimbal(gimbal)
             self._setpoints[fleet_name] = (trajectory, gimbal)
+        self.faults.after_stream(t, sim.states())
         self.timing["setpoint_link_s"] += time.perf_counter() - started
+
+    def _dim(self, sim: Simulation) -> None:
+        started = time.perf_counter()
+        self.dimmer.update(sim.model, sim.data, sim.time_s)
+        self.timing["dimmer_s"] += time.perf_counter() - started
+
+    def _inject(self, sim: Simulation) -> None:
+        """Faults due now, and MRS's emergency landing on a large setpoint error."""
+        started = time.perf_counter()
+        self._inject_faults(sim)
+        self.timing["faults_s"] += time.perf_counter() - started
+
+    def _inject_faults(self, sim: Simulation) -> None:
+        states = sim.states()
+        if not self.faults.idle:
+            self.faults.update(sim.time_s, sim.data, states)
+        if self._offboard_started:
+            self.faults.watch_modes(sim.time_s)
+        limit = self.config.limits.emergency_error_m
+        for name, fc, state in zip(self.names.fleet, sim.controllers, states, strict=True):
+            setpoint = self._setpoints.get(name)
+            if setpoint is None or setpoint[0].position_m is None or fc.mode is not Mode.OFFBOARD:
+                continue
+            x, y, z = state.position_m
+            sx, sy, sz = setpoint[0].position_m
+            error = math.sqrt((x - sx) ** 2 + (y - sy) ** 2 + (z - sz) ** 2)
+            if error > limit:
+                self.run_events.append(
+                    RunEvent(sim.time_s, name, "emergency_land",
+                             f"{error:.2f} m from its setpoint (> {limit} m)")
+                )  # fmt: skip
+                fc.request_mode(Mode.LAND, state)
+                self.faults.halt(name, sim.time_s, "emergency landing")
+
+    def events(self) -> list[RunEvent]:
+        """The run's timeline: injections, crew reactions, flight-controller events, ours."""
+        to_fleet = dict(zip(self.names.mpc, self.names.fleet, strict=True))
+        events = list(self.faults.events) + list(self.run_events)
+        events += [RunEvent(e.t_s, to_fleet.get(e.uav, e.uav), e.kind, e.detail)
+                   for e in self.mpc.events]  # fmt: skip
+        for name, fc in zip(self.names.fleet, self.sim.controllers, strict=True):
+            events += [RunEvent(e.time_s, name, f"fc_{e.kind}", e.detail) for e in fc.events]
+        return sorted(events, key=lambda e: e.t_s)
 
     def _check_contacts(self, sim: Simulation) -> None:
         if sim.data.ncon == 0 and not self.contacts.touching:
             return
         started = time.perf_counter()
-        events = self.contacts.update(sim.data)
+        events = self._touchdowns(self.contacts.update(sim.data))
         self.metrics.add_contacts(events)
         self.timing["contacts_s"] += time.perf_counter() - started
         if events and self.config.limits.stop_on_collision:
@@ -264,6 +358,25 @@ class MissionRun:
             raise RunAbortError(
                 "collision", f"{e.uav}/{e.geom} touched {e.other} at t = {e.time_s:.3f} s"
             )
+
+    def _touchdowns(self, events):
+        """Contacts of a UAV landing (or landed) by a fault with the static scene are touchdowns,
+        recorded as events, not collisions."""
+        if not events or not self.faults.halted:
+            return events
+        kept = []
+        static = {u.name for u in self.fleet.uavs}
+        for event in events:
+            fc = self.sim.controller(event.uav)
+            landing = fc.mode in (Mode.LAND, Mode.DISARMED) and event.uav in self.faults.halted
+            other_uav = event.other.split("/", 1)[0] in static
+            if landing and not other_uav:
+                self.run_events.append(
+                    RunEvent(event.time_s, event.uav, "touchdown", f"{event.geom} on {event.other}")
+                )
+            else:
+                kept.append(event)
+        return kept
 
     def _sample(self, sim: Simulation) -> None:
         started = time.perf_counter()
@@ -280,6 +393,7 @@ class MissionRun:
         )
         segment = self.mission.path.segment_index_at(t)
         if self.config.scoring and self.lighting.due(segment, t):
+            self._dim(sim)  # the scored frame sees the intensity set for its own poses
             self.lighting.record(
                 segment,
                 frame_state_from_data(
@@ -292,8 +406,9 @@ class MissionRun:
         camera_m = data.cam_xpos[cam].copy()
         axis = optical_axis(data, cam)
         to_target = target - camera_m
-        clearance = self.distances.clearances(data)
-        separation = self.distances.separations(data)
+        boxes = self.distances.uav_boxes(data)  # once for both probes
+        clearance = self.distances.clearances(data, boxes)
+        separation = self.distances.separations(data, boxes)
         frustum = self.frustum.distances(data)
         formation = self.mission.formation
         angle, distance, lux = {}, {}, {}
@@ -307,7 +422,7 @@ class MissionRun:
                     data.light_xdir[uav.light_id],
                     target,
                     normal,
-                    formation.intensity_cd,
+                    candela_from_diffuse(float(self.model.light_diffuse[uav.light_id][0])),
                     formation.exponent,
                     math.radians(formation.cutoff_deg),
                 )
@@ -350,6 +465,7 @@ class MissionRun:
         started = time.perf_counter()
         data = sim.data
         plans = self.step_results[-1].plans if self.step_results else {}
+        qpos, qvel = data.qpos.tolist(), data.qvel.tolist()  # Python floats: cheaper to index
         for i, (uav, state) in enumerate(zip(self.fleet.uavs, sim.states(), strict=True)):
             a = uav.qpos_adr
             v = uav.qvel_adr
@@ -359,16 +475,16 @@ class MissionRun:
                 "x_m": positions[i][0],
                 "y_m": positions[i][1],
                 "z_m": positions[i][2],
-                "qw": data.qpos[a + 3],
-                "qx": data.qpos[a + 4],
-                "qy": data.qpos[a + 5],
-                "qz": data.qpos[a + 6],
-                "yaw_rad": yaw_of(tuple(data.qpos[a + 3 : a + 7])),
-                "vx_m_s": data.qvel[v],
-                "vy_m_s": data.qvel[v + 1],
-                "vz_m_s": data.qvel[v + 2],
-                "gimbal_joint_yaw_rad": data.qpos[uav.gimbal_yaw_qpos_adr],
-                "gimbal_joint_pitch_rad": data.qpos[uav.gimbal_pitch_qpos_adr],
+                "qw": qpos[a + 3],
+                "qx": qpos[a + 4],
+                "qy": qpos[a + 5],
+                "qz": qpos[a + 6],
+                "yaw_rad": yaw_of(tuple(qpos[a + 3 : a + 7])),
+                "vx_m_s": qvel[v],
+                "vy_m_s": qvel[v + 1],
+                "vz_m_s": qvel[v + 2],
+                "gimbal_joint_yaw_rad": qpos[uav.gimbal_yaw_qpos_adr],
+                "gimbal_joint_pitch_rad": qpos[uav.gimbal_pitch_qpos_adr],
                 "gimbal_yaw_rad": gimbal_world_yaw(state),
                 "mode": sim.controllers[i].mode.value,
                 "clearance_m": clearance[i],
@@ -437,6 +553,8 @@ class MissionRun:
             sim.every(self.mission.mpc.control_period_s, self._control, "mpc")
             sim.every(1.0 / sim.rates.position_loop_hz, self._stream, "setpoint link")
             sim.every(sim.dt, self._check_contacts, "contacts")
+            sim.every(1.0 / sim.rates.position_loop_hz, self._inject, "faults")
+            sim.every(self.dimmer.period_s, self._dim, "dimmer")
             sim.every(1.0 / config.metrics_hz, self._sample, "metrics")
             if config.video is not None:
                 sim.every(1.0 / config.video.fps, self._frame, "video")
@@ -446,6 +564,7 @@ class MissionRun:
             for fc, state in zip(sim.controllers, sim.states(), strict=True):
                 if not fc.request_mode(Mode.OFFBOARD, state):
                     raise RuntimeError(f"{fc.name}: the flight controller refused offboard")
+            self._offboard_started = True
             while sim.tick < end_tick:
                 sim.step(min(chunk, end_tick - sim.tick))
                 elapsed = time.perf_counter() - wall_started
@@ -494,9 +613,17 @@ class MissionRun:
         return finish_outputs(self, status, reason, wall_s, started_utc)
 
 
-def run_mission(mission_path: str | Path, config: RunConfig) -> RunResult:
-    """Load ``mission_path`` (MissionError if malformed), fly it and write the outputs."""
-    mission, scene, scene_model = load_mission_and_scene(mission_path)
+def run_mission(
+    mission_path: str | Path, config: RunConfig, faults: Sequence[str] = ()
+) -> RunResult:
+    """Load ``mission_path`` (MissionError if malformed), add the ``--fault`` texts ``faults``
+    (docs/faults.md), fly it and write the outputs."""
+    if faults:
+        from lightcrew.sim.mission_overrides import load_mission_with_faults
+
+        mission, scene, scene_model = load_mission_with_faults(mission_path, faults)
+    else:
+        mission, scene, scene_model = load_mission_and_scene(mission_path)
     return MissionRun(mission, scene, scene_model, config).run()
 
 

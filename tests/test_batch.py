@@ -107,6 +107,18 @@ def test_fault_axis_sets_the_missions_fault_list(tmp_path):
     assert load_mission_with_overrides(without.mission_path, without.overrides)[0].faults == ()
 
 
+def test_mission_plus_set_adds_to_the_missions_own_faults():
+    spec = load_batch_spec(scenes_dir() / "batches" / "monte_carlo.toml")
+    assert len(spec.tasks) == 6 * 20
+    failure = next(t for t in spec.tasks if "follower_failure" in t.run_id)
+    mission, _, _ = load_mission_with_overrides(failure.mission_path, failure.overrides)
+    assert [f.kind for f in mission.faults] == ["follower_stop", "localisation_noise"]
+    short = next(t for t in spec.tasks if t.run_id.startswith("ci_short"))
+    mission, _, _ = load_mission_with_overrides(short.mission_path, short.overrides)
+    assert [f.kind for f in mission.faults] == ["localisation_noise"]
+    assert mission.faults[0].params["position_std_m"] == 0.01
+
+
 def test_bundled_smoke_spec_is_four_runs():
     spec = load_batch_spec(scenes_dir() / "batches" / "smoke.toml")
     assert len(spec.tasks) == 4

@@ -421,7 +421,7 @@ def test_cli_arguments_of_every_command(
             "--height",
             "--max-frames",
         },
-        "check": {"--seeds", "--duration", "--timeout"},
+        "check": {"--seeds", "--duration", "--timeout", "--workers"},
         "preview": {"--fps", "--width", "--height", "--max-frames"},
         "batch": {"--workers"},
     }[command]
@@ -434,6 +434,62 @@ def test_cli_arguments_of_every_command(
     if command == "run":
         argv += ["--no-video", "--no-scoring", "--quiet"]
     assert_argparse_or_clear(capsys, argv)
+
+
+VALID_FAULT_SPECS = [
+    "follower_stop:fill@20",
+    "gust:leader@10,force_n=0;3;0,duration_s=2",
+    "plan_drop:key@5,probability=0.5,latency_s=0.3",
+    "localisation_noise@0,position_std_m=0.02,neighbour_std_m=0.05",
+    "motor_loss:key@12,motor=2,thrust_loss=0.3",
+    "solver_failure:leader@16,duration_s=2,mode=timeout",
+]
+FAULT_MUTATIONS = st.sampled_from(
+    ["", "@", ":", ",", "=", ";", "nan", "inf", "-1", "1e400", "\x00", "leader", "back", "x=1"]
+)
+
+
+@st.composite
+def fault_specs(draw) -> str:
+    """A valid --fault text with random pieces replaced, inserted or cut, or random text."""
+    if draw(st.booleans()):
+        return draw(st.text(max_size=40))
+    text = draw(st.sampled_from(VALID_FAULT_SPECS))
+    for _ in range(draw(st.integers(1, 3))):
+        i = draw(st.integers(0, len(text)))
+        j = draw(st.integers(i, min(len(text), i + 6)))
+        text = text[:i] + draw(FAULT_MUTATIONS) + text[j:]
+    return text
+
+
+@settings(COMMON, max_examples=150)
+@given(spec=fault_specs())
+def test_fault_specs_give_clear_errors(spec: str, cached_scene: None) -> None:
+    from lightcrew.errors import MissionError
+    from lightcrew.sim.mission_overrides import load_mission_with_faults
+
+    mission_path = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
+    try:
+        mission = load_mission_with_faults(mission_path, [spec])[0]
+    except MissionError as error:
+        assert error.field and error.fix, error
+        assert "--fault" in str(error) or "fault[" in (error.field or ""), error
+        return
+    (fault,) = mission.faults
+    assert all(v == v for v in fault.params.values() if isinstance(v, float))  # no NaN got in
+
+
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_bad_fault_flag_stops_before_flying(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = str(scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml")
+    argv = [command, mission, "--out", str(tmp_path / "out"), "--fault", "gust@5,force_n=1;2"]
+    rc, err = run_cli(capsys, argv)
+    assert rc == 2
+    assert_clear_outcome(rc, err, command)
+    assert "--fault" in err and "force_n" in err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
 # --- the uncached path, subprocesses and the last line of defence ---------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -95,7 +96,8 @@ def test_faults_are_parsed_and_typed(tmp_path: Path) -> None:
         ("follower_stop", "fill", 12.0),
         ("gust", None, 20.0),
     ]
-    assert faults[1].params["force_n"] == [1.0, 0.5, 0.0]
+    assert faults[1].params["force_n"] == (1.0, 0.5, 0.0)
+    assert faults[0].params["duration_s"] == math.inf  # the default: stopped for good
     with pytest.raises(TypeError):
         faults[1].params["duration_s"] = 3  # type: ignore[index]
     assert len(FAULT_KINDS) == 10
@@ -292,9 +294,35 @@ MALFORMED = [
     ),
     (
         "fault-param",
-        TINY_MISSION + '\n[[fault]]\nkind = "gust"\nt_s = 1.0\nparams = { force_n = nan }\n',
+        TINY_MISSION
+        + '\n[[fault]]\nkind = "gust"\nt_s = 1.0\nparams = { force_n = [nan, 0, 0] }\n',
         "fault[0].params.force_n",
         "finite",
+    ),
+    (
+        "fault-param-unknown",
+        TINY_MISSION + '\n[[fault]]\nkind = "gust"\nt_s = 1.0\nparams = { forse_n = 1 }\n',
+        "fault[0].params.forse_n",
+        "did you mean 'force_n'",
+    ),
+    (
+        "fault-needs-uav",
+        TINY_MISSION + '\n[[fault]]\nkind = "motor_loss"\nt_s = 1.0\n',
+        "fault[0].uav",
+        "missing",
+    ),
+    (
+        "fault-stop-leader",
+        TINY_MISSION + '\n[[fault]]\nkind = "follower_stop"\nuav = "leader"\nt_s = 1.0\n',
+        "fault[0].uav",
+        "not the leader",
+    ),
+    (
+        "fault-probability",
+        TINY_MISSION
+        + '\n[[fault]]\nkind = "plan_drop"\nuav = "key"\nt_s = 1.0\nparams = { probability = 2 }\n',
+        "fault[0].params.probability",
+        "<= 1.0",
     ),
     (
         "dose-limit",

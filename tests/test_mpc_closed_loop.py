@@ -114,7 +114,9 @@ def test_follower_crossing_the_camera_view_goes_around_the_pyramid():
     reference = MissionReference(
         np.array([0.0]), np.array([[40.0, 0.0, 1.5]]), (segment(0, 100, [40, 6, 1.5], [0, -1, 0]),)
     )
-    mpc = ScriptedCrossing(MPCParams(), WORLD, reference, ("key",), team_slots=TEAM_SLOTS)
+    # The real FOV (no pointing margin): the pyramid this test measures against.
+    params = MPCParams(view_margin_deg=0.0)
+    mpc = ScriptedCrossing(params, WORLD, reference, ("key",), team_slots=TEAM_SLOTS)
     states = {"leader": state(40, 0, 1.5, math.pi / 2, math.pi / 2),
               "follower_1": state(36, 3, 2.5)}  # fmt: skip
     results = fly(mpc, states, 100)
@@ -138,8 +140,9 @@ def test_followers_settle_at_their_lighting_angles():
         (segment(0, 40, target, [0, -1, 0]), segment(40, 100, target, [0, -1, 0], "side_light")),
     )
     # The view margins of the first design: the wider defaults (d_a 0.6, d_s 1.5, hull
-    # clearances) push a grazing side light a few degrees off its angle, by design.
-    mpc = make_mpc(reference, roles=("key", "fill"), d_a_m=0.3, d_s_m=1.0)
+    # clearances) push a grazing side light a few degrees off its angle, by design; so does the
+    # pointing margin of the pyramid (view_margin_deg, 4°: -82° here).
+    mpc = make_mpc(reference, roles=("key", "fill"), d_a_m=0.3, d_s_m=1.0, view_margin_deg=0.0)
     states = {"leader": state(60, 0.5, 1.5, 0.0, math.pi / 2),
               "follower_1": state(57, -1.5, 1.5), "follower_2": state(63, -1.5, 1.5)}  # fmt: skip
     results = fly(mpc, states, 160)

@@ -93,3 +93,34 @@ def test_gimbal_aims_at_the_target():
     assert float(pitch) == pytest.approx(math.atan2(0.5, 4.0))
     yaw, pitch = gimbal_angles_to_target(np.array([[0, 0, 3.0]]), np.array([[0, -2, 1.0]]))
     assert yaw[0] == pytest.approx(-math.pi / 2) and pitch[0] == pytest.approx(-math.pi / 4)
+
+
+def test_plan_pitch_tilts_at_the_gimbal_rate_bound_at_a_change_of_ooi():
+    from lightcrew.controllers.reference import MissionReference
+    from lightcrew.controllers.step import rate_limited
+    from tests.mpc_worlds import make_mpc, segment, state
+
+    np.testing.assert_allclose(rate_limited(np.array([1.0, 1.0, -1.0]), 0.0, 0.4), [0.4, 0.8, 0.4])
+    high, low = [50.0, 8.0, 9.0], [50.0, 8.0, -3.0]  # an OoI far above, then one far below
+    reference = MissionReference(
+        np.array([0.0, 20.0]),
+        np.array([[46.0, 0.0, 3.0], [47.0, 0.0, 3.0]]),
+        (segment(0.0, 4.0, high, [0, -1, 0]), segment(4.0, 40.0, low, [0, -1, 0])),
+    )
+    mpc = make_mpc(reference, roles=())
+    states = {"leader": state(46.0, 0.0, 3.0, gimbal=math.pi / 2)}
+    mpc.reset(0.0, states)
+    bound = mpc.params.gimbal_rate_max_rad_s * mpc.params.step_s
+    previous = None
+    for step in range(16):
+        plan = mpc.step(0.5 * step, states).plans["leader"]
+        pitch = plan.gimbal_pitch_rad
+        assert np.all(np.abs(np.diff(pitch)) <= bound + 1e-12)
+        if previous is not None:  # continuous from one plan to the next
+            assert abs(pitch[0] - previous[1]) <= bound + 1e-12
+        previous = pitch
+        states = {"leader": state(*plan.positions_m[0], plan.headings_rad[0],
+                                  plan.gimbal_yaw_rad[0])}  # fmt: skip
+    # It got there: aimed at the low OoI once the tilt is done.
+    target = np.array(low) - plan.positions_m[-1]
+    assert pitch[-1] == pytest.approx(math.atan2(target[2], math.hypot(*target[:2])), abs=1e-6)

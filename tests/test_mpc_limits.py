@@ -108,3 +108,36 @@ def test_qpoases_banner_is_silenced(capfd):
         solve(np.ones(2))
     assert "qpOASES" not in capfd.readouterr().out
     assert math.isfinite(float(solve(np.ones(2))[0]))  # still solves (banner may print here)
+
+
+def test_fast_solver_stops_early_at_the_converged_optimum():
+    # Trust-region SQP with an early stop: from a poor start it reaches IPOPT's optimum within
+    # the stopping tolerance, in fewer than its most iterations, with g ≥ 0.
+    from lightcrew.controllers.backends import build_problems
+    from lightcrew.controllers.solvers import FastSolver, IpoptSolver, ProblemFunctions
+
+    problem, compiled = build_problems([("leader_position", 4, 1, 1)])[("leader_position", 4, 1, 1)]
+    p = np.zeros(problem.layout.size)
+    values = {
+        "pose0": [0, 0, 1.5, 0], "u_prev": [0.5, 0.0, 0.0], "step_s": 0.5,
+        "others": [[0.0, 3.0, 1.5]] * 4, "obstacles": [[2.0, -1.5, 1.5, *np.eye(3).ravel(),
+        0.5, 0.5, 2.0, 0.0]], "expert_path": [[0.5 * k, 0.5 * k, 1.5] for k in range(1, 5)],
+        "ooi_target": [[3.0, 4.0, 1.5]] * 4, "alpha": 1.5, "beta1": 0.2, "beta2": 0.2,
+        "beta3": 0.2, "gamma": 0.2, "delta": 0.01, "epsilon": 0.1, "epsilon_excess_share": 0.0,
+        "r_s": 2.0, "r_a": 1.0, "z_min": 0.5, "z_max": 5.0, "accel_max": 1.0,
+        "lateral_accel_max": 2.0,
+    }  # fmt: skip
+    for name, value in values.items():
+        problem.layout.pack(p, name, value)
+    lbx = np.r_[np.full(4, -0.3), np.full(4, -1.0), np.full(4, -1.5)]
+    ubx = -lbx + np.r_[np.full(4, 1.2), np.zeros(8)]
+    x0 = np.r_[np.full(4, 1.0), np.zeros(4), np.full(4, 1.0)]  # turning away from the path
+    fast = FastSolver(problem, compiled, max_iterations=15).solve(x0, p, lbx, ubx)
+    reference = IpoptSolver(problem).solve(x0, p, lbx, ubx)
+    functions = ProblemFunctions(problem, compiled)
+    fast_terms, g = functions.evaluate(fast.x, p)
+    optimum = functions.evaluate(reference.x, p)[0].sum()
+    assert reference.success and fast.success
+    assert 1 < fast.iterations < 15
+    assert g.min() >= -1e-6
+    assert fast_terms.sum() <= optimum * (1 + 1e-2) + 1e-6

@@ -194,3 +194,46 @@ def test_view_pyramid_half_angles_and_signed_distance():
     # Vectorised over points and apexes.
     many = signed_distance(np.array([[2, 0, 0], [0, -3, 0]]), apex, 0.0, 0.0, half_h, half_v)
     assert many.shape == (2,)
+
+
+def _compact(problem, x, values: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    p = np.zeros(problem.layout.size)
+    for name, value in values.items():
+        problem.layout.pack(p, name, value)
+    h, lower, upper = (problem.in_inputs(e) for e in problem.compact_rows())
+    rows = ca.Function("rows", [problem.x, problem.p], [h, lower, upper])(x, p)
+    return tuple(r.full().ravel() for r in rows)
+
+
+@pytest.mark.parametrize("kind", ["leader", "follower"])
+def test_compact_qp_rows_have_the_feasible_set_of_g(kind):
+    # The fast solver's QPs see lower ≤ h ≤ upper (nearest slot and teammate per point,
+    # two-sided limits): its smallest margin must equal min g for any inputs.
+    if kind == "leader":
+        problem, values = leader_position_problem(2, 2, 2), dict(LEADER_VALUES)
+        values["others"] = [[0.5, 1.5, 1.5], [1.0, -1.2, 1.5], [2.0, 0.5, 1.0], [0.2, 0.8, 1.9]]
+    else:
+        problem = follower_position_problem(2, 2, 2)
+        half_h, half_v = half_angles_rad(90.0, 4 / 3)
+        values = {
+            **{k: LEADER_VALUES[k] for k in ("pose0", "u_prev", "step_s", "z_min", "z_max")},
+            "others": [[0.5, 1.5, 1.5], [1.0, -1.2, 1.5], [2.0, 0.5, 1.0], [0.2, 0.8, 1.9]],
+            "desired_position": [[0.5, 0.0, 2.5], [1.0, 1.0, 1.5]],
+            "camera_position": [[0.0, 0.0, 1.5]] * 2, "camera_yaw": [math.pi / 2] * 2,
+            "camera_pitch": [0.0, 0.0], "half_h": half_h, "half_v": half_v, "r_s": 2.0,
+            "r_a": 1.0, "d_s": 1.0, "d_a": 0.3, "accel_max": 1.0, "lateral_accel_max": 0.4,
+        }  # fmt: skip
+    values["obstacles"] = np.vstack([SLOTS, SLOTS + np.r_[1.0, 0.5, 0.0, np.zeros(13)]])
+    # Loose motion limits so that the distances decide feasibility on some samples.
+    values |= {"accel_max": 3.0, "lateral_accel_max": 3.0, "z_min": 0.0, "z_max": 3.0}
+    rng = np.random.default_rng(3)
+    feasible = 0
+    for _ in range(200):
+        x = rng.uniform([-0.3] * 2 + [-1.0] * 2 + [-1.5] * 2, [1.5] * 2 + [1.0] * 2 + [1.5] * 2)
+        _, g = _evaluate(problem, x, values)
+        h, lower, upper = _compact(problem, x, values)
+        assert len(h) < len(g)
+        margin = min((h - lower).min(), (upper - h).min())
+        assert margin == pytest.approx(g.min(), abs=1e-12)
+        feasible += g.min() >= 0
+    assert 0 < feasible < 200  # both sides of the boundary were sampled

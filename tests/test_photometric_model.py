@@ -12,7 +12,7 @@ import pytest
 import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco renders
 from lightcrew.evaluation import photometric_model as pm
 from lightcrew.evaluation.light_metrics import luma
-from lightcrew.evaluation.light_renders import CameraPose, ScoringScene
+from lightcrew.evaluation.light_renders import REEXPOSE_BELOW, CameraPose, ScoringScene
 
 # A flat grey (albedo 0.5) target, tessellated every 5 mm: the renderer lights per vertex.
 GREY_TARGET_XML = """
@@ -135,3 +135,31 @@ def test_render_matches_model_within_5_percent(
     # And the calibration back to lux: E = full_scale * level / albedo.
     recovered = pm.lux_from_levels(measured[readable], albedo[readable], sc.exposure)
     assert np.median(recovered / lux[readable]) == pytest.approx(1.0, abs=0.02)
+
+
+def test_a_dimmed_light_is_re_exposed_and_still_matches_the_model(grey_scene: ScoringScene) -> None:
+    """A light dimmed to ~6/255 on the grey target (a dimmer's fill far away): the 8-bit frame
+    quantises it by more than 5 %, the re-exposed levels match the model within 2 % / 5 %."""
+    sc = grey_scene
+    light = pm.Spotlight.aimed_at(
+        np.array([0.0, 0.0, 1.0]), np.zeros(3), intensity_cd=0.05 * sc.exposure.full_scale_lux
+    )
+    camera = CameraPose.looking_at([0.0, -0.6, 0.9], [0.0, 0.0, 0.0], 50.0)
+    passes = sc.render_passes(camera, (light,))
+    assert passes.light_alone[0].max() < REEXPOSE_BELOW  # dim: re-exposed
+    rays = pm.camera_ray_directions(camera.xmat, camera.fovy_deg, sc.width, sc.height)
+    surface = pm.surface_points_through(sc.model, sc.data, camera.position_m, rays)
+    hit = surface.geom_ids == mujoco.mj_name2id(sc.model, mujoco.mjtObj.mjOBJ_GEOM, "target")
+    lux = np.zeros(hit.size)
+    lux[hit] = pm.illuminance_at(
+        sc.model, sc.data, light, surface.points_m[hit], surface.normals[hit]
+    )
+    albedo = luma(passes.albedo).reshape(-1)
+    hit &= np.abs(albedo - 0.5) < 0.01
+    predicted = pm.pixel_level(albedo, lux, sc.exposure)
+    readable = hit & (predicted > 0.008)  # 2/255 and up
+    assert readable.sum() > 500
+    for levels, within in ((passes.light_alone_levels[0], True), (passes.light_alone[0], False)):
+        error = luma(levels).reshape(-1)[readable] / predicted[readable] - 1.0
+        good = abs(np.median(error)) < 0.02 and np.percentile(np.abs(error), 95) < 0.05
+        assert bool(good) == within, (np.median(error), np.percentile(np.abs(error), 95))

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco renders
+from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.evaluation import relief
 from lightcrew.evaluation.lighting_frames import planned_frame_state, scoring_times
 from lightcrew.evaluation.ooi_scores import LightScorer
@@ -135,11 +136,17 @@ def test_score_detections_matches_one_to_one() -> None:
 
 @pytest.fixture(scope="module")
 def raking_results():
-    mission, scene, _ = load_mission_and_scene(scenes_dir() / RAKING_MISSION)
+    """The plan as flown: the light held at the wall bound r_a (the mission presses it there)."""
+    mission, scene, model = load_mission_and_scene(scenes_dir() / RAKING_MISSION)
+    walls = ObstacleMap.from_model(model)
     with LightScorer(mission, scene) as scorer:
         return [
             scorer.score_segment(
-                i, [planned_frame_state(mission, scene, float(t)) for t in scoring_times(seg)]
+                i,
+                [
+                    planned_frame_state(mission, scene, float(t), obstacle_map=walls)
+                    for t in scoring_times(seg)
+                ],
             )
             for i, seg in enumerate(mission.segments)
         ]
@@ -165,17 +172,22 @@ def test_raking_mission_reveals_the_relief_and_frontal_light_does_not(raking_res
         assert r.falloff_near_far > 1.0  # brighter near the light
 
 
-def test_raking_mission_keeps_lights_off_the_wall() -> None:
+def test_raking_mission_presses_the_light_against_its_wall_bound() -> None:
+    """raking.toml asks the formation for less wall offset than r_a on purpose: the MPC's hard
+    bound (r_a, with the barrier up to r_s) then sets the offset, which formation tracking at
+    rest does not (an arc-model UAV cannot step sideways). Held anywhere between r_a and r_s,
+    with the lamp 0.13 m below the hull, the light grazes each target at 5-15 deg."""
     mission, scene, _ = load_mission_and_scene(scenes_dir() / RAKING_MISSION)
     guard_reach_m = 0.174 * math.sqrt(2) + 0.14  # x500 rotor guard: centre offset + radius
-    assert mission.mpc.r_a_m > guard_reach_m
-    for t in np.arange(0.0, mission.end_time_s, 0.5):  # the whole plan, transits included
-        light = planned_frame(mission, scene, float(t)).lights_m[0]
-        assert 2.5 - light[1] >= mission.mpc.r_a_m  # off the north wall
-        assert scene.contains(light[None, :])[0]
-    for segment in mission.segments:  # grazing where the scorer looks
+    assert mission.mpc.r_a_m >= guard_reach_m + 0.1  # >= 0.1 m of hull clearance
+    assert mission.mpc.r_s_m - mission.mpc.r_a_m <= 0.05 + 1e-9
+    wall_y_m = 2.5
+    for segment in mission.segments:
         ooi = scene.ooi(segment.ooi)
         (t,) = scoring_times(segment)
-        light = planned_frame(mission, scene, float(t)).lights_m[0]
-        grazing = relief.grazing_angle_deg(light, ooi.target_m[None, :], ooi.normal)[0]
-        assert 5.0 <= grazing <= 15.0
+        planned = planned_frame(mission, scene, float(t)).lights_m[0]
+        assert 0.2 <= wall_y_m - planned[1] < mission.mpc.r_a_m  # pressed against the bound
+        for offset_m in (mission.mpc.r_a_m, mission.mpc.r_s_m):
+            lamp = np.array([planned[0], wall_y_m - offset_m, planned[2] - 0.13])
+            grazing = relief.grazing_angle_deg(lamp, ooi.target_m[None, :], ooi.normal)[0]
+            assert 5.0 <= grazing <= 15.0, (segment.ooi, offset_m, grazing)

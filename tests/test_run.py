@@ -135,6 +135,10 @@ def test_ci_short_scores_three_point_lighting_with_sheets_and_a_plot(flown):
         assert 0 <= entry["clipped_pct"] <= 100 and 0 < entry["uniformity_u0"] <= 1
         assert entry["drone_in_frame_px"] == 0  # the check above: no follower in view
         assert entry["key_fill_ratio_requested"] == 2.0
+        # The dimmer (sim/light_dimmer.py) holds the ratio it meters on the OoI's mesh faces;
+        # the scored median over pixels differs by what the dimmer does not model (self-shadows,
+        # per-vertex shading): 1 % measured, 10 % allowed (docs/lighting_scores.md).
+        assert abs(entry["key_fill_ratio"] / 2.0 - 1.0) <= 0.10, entry["key_fill_ratio"]
         assert 0 <= entry["quality"] <= 1
         # The flight's 10 Hz geometry stays next to the scores of the same segment.
         assert set(entry["light_angle_error_deg"]) == {"key", "fill"}
@@ -188,10 +192,7 @@ def test_raking_flight_reveals_the_relief_at_a_grazing_angle(raked):
         assert entry["relief_frontal"]["recall"] <= relief["recall"] - 0.5, entry["ooi"]
     grazing = {entry["ooi"]: entry["grazing_angle_deg"] for entry in m["lighting"]}
     assert 5.0 <= grazing["mosaic"] <= 15.0
-    # Known shortfall: on the plaster the single left-side light is held ~0.8 m off the wall by
-    # the column's barrier (safety first), so it grazes at ~20 deg instead of <= 15 deg; the
-    # relief is still found. Tighten to 15 deg once the mission or formation can rake it closer.
-    assert 5.0 <= grazing["plaster"] <= 25.0
+    assert 5.0 <= grazing["plaster"] <= 15.0
 
 
 @pytest.mark.slow

@@ -15,8 +15,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lightcrew.commands.run import add_fault_argument
 from lightcrew.errors import InputError
 
+MAX_SEEDS = 10_000
 COLUMNS = (
     "mission",
     "seed",
@@ -59,6 +61,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="also render and score the light of each run (off: the check gates flight safety "
         "only; scoring needs offscreen GL)",
     )
+    parser.add_argument(
+        "--workers", type=int, default=1, help="runs in parallel, one process each (1)"
+    )
+    add_fault_argument(parser)
     parser.set_defaults(handler=run)
 
 
@@ -72,6 +78,22 @@ def verdict(metrics: dict) -> str:
     if (metrics["fov_intrusion_s"] or 0.0) > 0.0:
         reasons.append("view intrusion")
     return ", ".join(dict.fromkeys(reasons)) or "ok"
+
+
+def summary_line(flown: list[dict]) -> str:
+    """Success rate and the worst margins over all runs (hull clearances, m)."""
+
+    def worst(values) -> str:
+        values = [v for v in values if v is not None]
+        return f"{min(values):.3f}" if values else "-"
+
+    passed = sum(verdict(m) == "ok" for m in flown)
+    view = [min((m.get("min_frustum_distance_m") or {}).values(), default=None) for m in flown]
+    return (
+        f"runs {len(flown)}, passed {passed} ({100.0 * passed / max(len(flown), 1):.0f} %); "
+        f"worst clearance {worst(m['min_clearance_m'] for m in flown)} m, separation "
+        f"{worst(m['min_separation_m'] for m in flown)} m, view distance {worst(view)} m"
+    )
 
 
 def mean_quality(metrics: dict) -> float | None:
@@ -96,11 +118,13 @@ def format_table(rows: list[list[str]]) -> str:
 def run(args: argparse.Namespace) -> int:
     from lightcrew.paths import default_mission
     from lightcrew.sim.run_config import RunConfig
-    from lightcrew.sim.runner import run_mission
 
-    if args.seeds < 1:
+    if not 1 <= args.seeds <= MAX_SEEDS:
         raise InputError(
-            None, "--seeds", f"must be >= 1, got {args.seeds}", "use --seeds 1 or more"
+            None,
+            "--seeds",
+            f"must be in 1..{MAX_SEEDS}, got {args.seeds}",
+            "use --seeds 1 or more (or lightcrew batch for larger sweeps)",
         )
     try:  # refuse bad --timeout/--duration before the first run flies
         RunConfig(out_dir=args.out, seed=0, timeout_s=args.timeout, duration_s=args.duration)
@@ -108,41 +132,69 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             None, "--timeout/--duration", str(error), "use positive, finite seconds"
         ) from None
+    if not 1 <= args.workers <= 64:
+        raise InputError(
+            None, "--workers", f"must be in 1..64, got {args.workers}", "use --workers 2 here"
+        )
     missions = [Path(m) for m in args.missions] or [default_mission()]
-    rows, failed = [], False
+    if args.fault:  # a bad --fault or a fault a mission refuses stops the check before flying
+        from lightcrew.sim.mission_overrides import load_mission_with_faults
+
+        for mission in missions:
+            load_mission_with_faults(mission, args.fault)
+    jobs = []
     for mission in missions:
         for seed in range(args.seeds):
             config = RunConfig(
                 out_dir=args.out / f"{mission.stem}-seed{seed}",
                 seed=seed,
                 video=None,
-                progress=args.progress,
+                progress=args.progress and args.workers == 1,
                 timeout_s=args.timeout,
                 duration_s=args.duration,
                 scoring=args.score,
             )
-            m = run_mission(mission, config).metrics
-            result = verdict(m)
-            failed |= result != "ok"
-            rows.append(
-                [
-                    mission.stem,
-                    str(seed),
-                    m["exit_status"],
-                    _fmt(m["sim_time_s"], 1),
-                    _fmt(m["realtime_factor"], 1),
-                    str(m["collisions"]),
-                    _fmt(m["fov_intrusion_s"]),
-                    _fmt(m["min_clearance_m"]),
-                    _fmt(m["min_separation_m"]),
-                    _fmt(m["tracking_rmse_m"]),
-                    str(m["mpc"]["failures"]),
-                    _fmt(mean_quality(m)),
-                    result,
-                ]
-            )
-            print(f"{mission.stem} seed {seed}: {m['exit_status']}, {result}", flush=True)
+            jobs.append((mission, seed, config))
+    if args.workers == 1 or len(jobs) == 1:
+        results = (_fly(mission, config, args.fault) for mission, _, config in jobs)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn"))
+        results = pool.map(_fly, *zip(*[(m, c, args.fault) for m, _, c in jobs], strict=True))
+    rows, failed, flown = [], False, []
+    for (mission, seed, _), m in zip(jobs, results, strict=True):
+        flown.append(m)
+        result = verdict(m)
+        failed |= result != "ok"
+        rows.append(
+            [
+                mission.stem,
+                str(seed),
+                m["exit_status"],
+                _fmt(m["sim_time_s"], 1),
+                _fmt(m["realtime_factor"], 1),
+                str(m["collisions"]),
+                _fmt(m["fov_intrusion_s"]),
+                _fmt(m["min_clearance_m"]),
+                _fmt(m["min_separation_m"]),
+                _fmt(m["tracking_rmse_m"]),
+                str(m["mpc"]["failures"]),
+                _fmt(mean_quality(m)),
+                result,
+            ]
+        )
+        print(f"{mission.stem} seed {seed}: {m['exit_status']}, {result}", flush=True)
     print()
     print(format_table(rows))
+    print(summary_line(flown))
     print("check:", "FAILED" if failed else "passed")
     return 1 if failed else 0
+
+
+def _fly(mission: Path, config, faults: list[str]) -> dict:
+    """One run of the check (module level: worker processes import it)."""
+    from lightcrew.sim.runner import run_mission
+
+    return run_mission(mission, config, faults).metrics

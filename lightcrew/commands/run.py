@@ -27,6 +27,17 @@ def add_video_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-overview", action="store_true", help="skip overview.mp4")
 
 
+def add_fault_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="inject a fault besides the mission's: KIND[:UAV]@T_S[,NAME=VALUE]..., e.g. "
+        "follower_stop:fill@40 or gust:leader@30,force_n=0;4;0 (repeatable; docs/faults.md)",
+    )
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "run",
@@ -56,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--duration", type=float, default=None, help="fly only this many sim s")
     parser.add_argument("--timeout", type=float, default=None, help="wall-clock budget, s")
     parser.add_argument("--csv", action="store_true", help="trajectory tables as CSV")
+    add_fault_argument(parser)
     add_video_arguments(parser)
     parser.set_defaults(handler=run)
 
@@ -107,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
             str(error),
             "use a seed >= 0 and positive durations",
         ) from None
-    result = run_mission(mission, config)
+    result = run_mission(mission, config, args.fault)
     m = result.metrics
     print(
         f"{m['mission']}: {result.exit_status} ({result.reason}); sim {m['sim_time_s']:.1f} s, "
