@@ -30,6 +30,7 @@ from lightcrew.sim.airframe import GRAVITY_M_S2, Airframe
 from lightcrew.sim.attitude import (
     Quat,
     attitude_from_body_z,
+    attitude_rates,
     quat_from_yaw,
     yaw_of,
 )
@@ -529,145 +530,61 @@ class FlightController:
         return f0, f1, f2, f3
 
     def _inner_python(self, s: UavState) -> tuple[float, float, float, float]:
-        """:meth:`_inner` in Python, on local floats (it runs at 500 Hz per UAV): the attitude law
-        is :func:`lightcrew.sim.attitude.attitude_rates` and the allocation
-        :meth:`lightcrew.sim.airframe.Airframe.allocate`, operation for operation, so the result
-        is bit-identical to calling them (``tests/test_fc_fused.py`` checks it)."""
-        (
-            kr, kp, ky_w, yaw_weight, mr, mp, my,
-            rd_alpha, inv_dt, dt,
-            kpx, kpy, kpz, kix, kiy, kiz, kdx, kdy, kdz, lim_rp, lim_y,
-            jx, jyz, jy, jzx, jz, jxy,
-            fmax, m00, m01, m02, m03, m10, m11, m12, m13,
-            m20, m21, m22, m23, m30, m31, m32, m33,
-        ) = self._inner_k  # fmt: skip
-        w, x, y, z = s.quaternion
-        wx, wy, wz = s.body_rates_rad_s
+        """:meth:`_inner` in Python: :func:`lightcrew.sim.attitude.attitude_rates`, the rate PID
+        and :meth:`lightcrew.sim.airframe.Airframe.allocate`, the reference the compiled loop is
+        checked against bit for bit (``tests/test_fc_fused.py``)."""
+        p = self.params
         sp = self._setpoint
         if self.mode is Mode.OFFBOARD and isinstance(sp, RatesSetpoint):
             rsp = sp.body_rates_rad_s
             thrust = sp.thrust_n
         else:
-            # --- attitude P (attitude_rates)
-            dw, dx, dy, dz = self.attitude_setpoint
-            ex = 2.0 * (x * z + w * y)
-            ey = 2.0 * (y * z - w * x)
-            ez = 1.0 - 2.0 * (x * x + y * y)
-            fx = 2.0 * (dx * dz + dw * dy)
-            fy = 2.0 * (dy * dz - dw * dx)
-            fz = 1.0 - 2.0 * (dx * dx + dy * dy)
-            rw = 1.0 + ex * fx + ey * fy + ez * fz
-            if rw < 1e-6:
-                aw, ax, ay, az = dw, dx, dy, dz
-            else:
-                cx, cy, cz = ey * fz - ez * fy, ez * fx - ex * fz, ex * fy - ey * fx
-                n = 1.0 / math.sqrt(rw * rw + cx * cx + cy * cy + cz * cz)
-                rw, cx, cy, cz = rw * n, cx * n, cy * n, cz * n
-                aw = rw * w - cx * x - cy * y - cz * z
-                ax = rw * x + cx * w + cy * z - cz * y
-                ay = rw * y - cx * z + cy * w + cz * x
-                az = rw * z + cx * y - cy * x + cz * w
-            mw = aw * dw + ax * dx + ay * dy + az * dz
-            mz = aw * dz - ax * dy + ay * dx - az * dw
-            if mw < 0.0:
-                mw, mz = -mw, -mz
-            mw = 1.0 if mw > 1.0 else mw
-            mz = 1.0 if mz > 1.0 else (-1.0 if mz < -1.0 else mz)
-            yw = math.cos(yaw_weight * math.acos(mw))
-            yz = math.sin(yaw_weight * math.asin(mz))
-            tw = aw * yw - az * yz
-            tx = ax * yw + ay * yz
-            ty = ay * yw - ax * yz
-            tz = az * yw + aw * yz
-            sign = 2.0 if w * tw + x * tx + y * ty + z * tz >= 0.0 else -2.0
-            rp = kr * sign * (w * tx - x * tw - y * tz + z * ty)
-            rq = kp * sign * (w * ty + x * tz - y * tw - z * tx)
-            rr = ky_w * sign * (w * tz - x * ty + y * tx - z * tw)
-            ff = self._yaw_rate_ff
-            if ff:
-                rp += 2.0 * (x * z - w * y) * ff
-                rq += 2.0 * (y * z + w * x) * ff
-                rr += (1.0 - 2.0 * (x * x + y * y)) * ff
-            rp = mr if rp > mr else (-mr if rp < -mr else rp)
-            rq = mp if rq > mp else (-mp if rq < -mp else rq)
-            rr = my if rr > my else (-my if rr < -my else rr)
-            rsp = (rp, rq, rr)
+            rsp = attitude_rates(
+                s.quaternion,
+                self.attitude_setpoint,
+                self._att_gains,
+                p.mc_yaw_weight,
+                self._yaw_rate_ff,
+                self._rate_max,
+            )
             thrust = self.thrust_setpoint_n
         self.rates_setpoint = rsp
+        wx, wy, wz = s.body_rates_rad_s
         ex, ey, ez = rsp[0] - wx, rsp[1] - wy, rsp[2] - wz
-        # --- rate derivative on the measurement, low-passed
+        # Rate derivative on the measurement, low-passed.
         rd = self._rate_dot
         prev = self._rate_prev
         if prev is not None:
-            rd[0] += rd_alpha * ((wx - prev[0]) * inv_dt - rd[0])
-            rd[1] += rd_alpha * ((wy - prev[1]) * inv_dt - rd[1])
-            rd[2] += rd_alpha * ((wz - prev[2]) * inv_dt - rd[2])
+            a, inv_dt = self._rated_alpha, 1.0 / self.inner_dt
+            rd[0] += a * ((wx - prev[0]) * inv_dt - rd[0])
+            rd[1] += a * ((wy - prev[1]) * inv_dt - rd[1])
+            rd[2] += a * ((wz - prev[2]) * inv_dt - rd[2])
         self._rate_prev = (wx, wy, wz)
         ri = self._rate_int
+        kpx, kpy, kpz, kix, kiy, kiz, kdx, kdy, kdz, lim_rp, lim_y = self._inner_k[10:21]
         alx = kpx * ex + ri[0] - kdx * rd[0]
         aly = kpy * ey + ri[1] - kdy * rd[1]
         alz = kpz * ez + ri[2] - kdz * rd[2]
+        jx, jy, jz = self.airframe.inertia_kg_m2
         # τ = J·α + ω × (J·ω)
-        tx = jx * alx + jyz * wy * wz
-        ty = jy * aly + jzx * wz * wx
-        tz = jz * alz + jxy * wx * wy
-        # --- allocation (Airframe.allocate): roll and pitch first, then collective, yaw last
-        r0 = m01 * tx + m02 * ty
-        r1 = m11 * tx + m12 * ty
-        r2 = m21 * tx + m22 * ty
-        r3 = m31 * tx + m32 * ty
-        spread = max(r0, r1, r2, r3) - min(r0, r1, r2, r3)
-        rp_scale = 1.0
-        if spread > fmax:
-            rp_scale = fmax / spread
-            r0, r1, r2, r3 = r0 * rp_scale, r1 * rp_scale, r2 * rp_scale, r3 * rp_scale
-        u0 = m00 * thrust + r0
-        u1 = m10 * thrust + r1
-        u2 = m20 * thrust + r2
-        u3 = m30 * thrust + r3
-        low, high = -min(u0, u1, u2, u3), fmax - max(u0, u1, u2, u3)
-        shift = low if low > 0.0 else (high if high < 0.0 else 0.0)
-        if shift:
-            u0, u1, u2, u3 = u0 + shift, u1 + shift, u2 + shift, u3 + shift
-        y0, y1, y2, y3 = m03 * tz, m13 * tz, m23 * tz, m33 * tz
-        ys = 1.0
-        if y0 > 0.0:
-            if u0 + y0 > fmax:
-                ys = min(ys, max(0.0, (fmax - u0) / y0))
-        elif y0 < 0.0 and u0 + y0 < 0.0:
-            ys = min(ys, max(0.0, u0 / -y0))
-        if y1 > 0.0:
-            if u1 + y1 > fmax:
-                ys = min(ys, max(0.0, (fmax - u1) / y1))
-        elif y1 < 0.0 and u1 + y1 < 0.0:
-            ys = min(ys, max(0.0, u1 / -y1))
-        if y2 > 0.0:
-            if u2 + y2 > fmax:
-                ys = min(ys, max(0.0, (fmax - u2) / y2))
-        elif y2 < 0.0 and u2 + y2 < 0.0:
-            ys = min(ys, max(0.0, u2 / -y2))
-        if y3 > 0.0:
-            if u3 + y3 > fmax:
-                ys = min(ys, max(0.0, (fmax - u3) / y3))
-        elif y3 < 0.0 and u3 + y3 < 0.0:
-            ys = min(ys, max(0.0, u3 / -y3))
-        f0, f1, f2, f3 = u0 + ys * y0, u1 + ys * y1, u2 + ys * y2, u3 + ys * y3
-        # --- integrate, except towards a torque the mixer could not deliver
-        if rp_scale >= 1.0 or ex * alx < 0.0:
+        alloc = self.airframe.allocate(
+            thrust,
+            jx * alx + (jz - jy) * wy * wz,
+            jy * aly + (jx - jz) * wz * wx,
+            jz * alz + (jy - jx) * wx * wy,
+        )
+        # Integrate, except towards a torque the mixer could not deliver.
+        dt = self.inner_dt
+        if alloc.roll_pitch_scale >= 1.0 or ex * alx < 0.0:
             v = ri[0] + kix * ex * dt
             ri[0] = lim_rp if v > lim_rp else (-lim_rp if v < -lim_rp else v)
-        if rp_scale >= 1.0 or ey * aly < 0.0:
+        if alloc.roll_pitch_scale >= 1.0 or ey * aly < 0.0:
             v = ri[1] + kiy * ey * dt
             ri[1] = lim_rp if v > lim_rp else (-lim_rp if v < -lim_rp else v)
-        if ys >= 1.0 or ez * alz < 0.0:
+        if alloc.yaw_scale >= 1.0 or ez * alz < 0.0:
             v = ri[2] + kiz * ez * dt
             ri[2] = lim_y if v > lim_y else (-lim_y if v < -lim_y else v)
-        return (
-            fmax if f0 > fmax else (0.0 if f0 < 0.0 else f0),
-            fmax if f1 > fmax else (0.0 if f1 < 0.0 else f1),
-            fmax if f2 > fmax else (0.0 if f2 < 0.0 else f2),
-            fmax if f3 > fmax else (0.0 if f3 < 0.0 else f3),
-        )
+        return alloc.f1, alloc.f2, alloc.f3, alloc.f4
 
     # ----------------------------------------------------------------------------- modes
 
