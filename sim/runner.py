@@ -365,11 +365,11 @@ class MissionRun:
         if not events or not self.faults.halted:
             return events
         kept = []
-        static = {u.name for u in self.fleet.uavs}
+        uav_names = {u.name for u in self.fleet.uavs}
         for event in events:
             fc = self.sim.controller(event.uav)
             landing = fc.mode in (Mode.LAND, Mode.DISARMED) and event.uav in self.faults.halted
-            other_uav = event.other.split("/", 1)[0] in static
+            other_uav = event.other.split("/", 1)[0] in uav_names
             if landing and not other_uav:
                 self.run_events.append(
                     RunEvent(event.time_s, event.uav, "touchdown", f"{event.geom} on {event.other}")
