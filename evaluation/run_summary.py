@@ -159,21 +159,9 @@ def finish_outputs(
         timing["lighting_s"] = lit.wall_s
         outputs += list(lit.outputs)
     physics_s = physics_step_s(run.model, sim.data) * sim.tick
-    in_tasks = sum(
-        timing.get(k, 0.0)
-        for k in (
-            "mpc_s",
-            "setpoint_link_s",
-            "contacts_s",
-            "metrics_s",
-            "logging_s",
-            "rerun_s",
-            "dimmer_s",
-            "faults_s",
-            "rendering_s",
-            "encoding_s",
-        )
-    )
+    from lightcrew.sim.runner import TASK_TIMING_KEYS
+
+    in_tasks = sum(timing.get(k, 0.0) for k in (*TASK_TIMING_KEYS, "rendering_s", "encoding_s"))
     timing["physics_s"] = physics_s
     timing["flight_control_s"] = max(timing["loop_s"] - in_tasks - physics_s, 0.0)
     flight = run.metrics.summary()

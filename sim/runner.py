@@ -69,6 +69,18 @@ from lightcrew.sim.setpoints import GimbalSetpoint, TrajectorySetpoint
 PROGRESS_CHUNK_S = 0.5
 TRAVEL_HEADING_MIN_SPEED_M_S = 0.3
 PHYSICS_CALIBRATION_STEPS = 500
+TASK_TIMING_KEYS = (
+    "mpc_s",
+    "setpoint_link_s",
+    "contacts_s",
+    "metrics_s",
+    "logging_s",
+    "rerun_s",
+    "dimmer_s",
+    "faults_s",
+)
+"""Wall time of the loop's tasks, s (``timing`` in metrics.json; the rest is physics and flight
+control)."""
 
 
 @dataclass(frozen=True)
@@ -221,17 +233,7 @@ class MissionRun:
         self._setpoints: dict[str, tuple[TrajectorySetpoint, GimbalSetpoint]] = {}
         self.video = None
         self.rerun = None
-        for key in (
-            "mpc_s",
-            "setpoint_link_s",
-            "contacts_s",
-            "metrics_s",
-            "logging_s",
-            "rerun_s",
-            "dimmer_s",
-            "faults_s",
-            "loop_s",
-        ):
+        for key in (*TASK_TIMING_KEYS, "loop_s"):
             self.timing[key] = 0.0
 
     # -- set-up ---------------------------------------------------------------------------------
