@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lightcrew.errors import InputError
+from lightcrew.commands.run import video_arguments_error
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,12 +48,7 @@ def run(args: argparse.Namespace) -> int:
             width=args.width, height=args.height, fps=args.fps, max_frames=args.max_frames
         )
     except ValueError as error:
-        raise InputError(
-            None,
-            "--width/--height/--fps/--max-frames",
-            str(error),
-            "use even sizes, fps > 0 and max-frames >= 1",
-        ) from None
+        raise video_arguments_error(error) from None
     mission, scene, model = load_mission_and_scene(args.mission)
     for warning in mission.warnings:
         print(f"warning: {warning}")

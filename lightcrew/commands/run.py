@@ -72,6 +72,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=run)
 
 
+def video_arguments_error(error: ValueError) -> InputError:
+    """The clear error for video options a video configuration refused."""
+    return InputError(
+        None,
+        "--width/--height/--fps/--max-frames",
+        str(error),
+        "use even sizes, fps > 0 and max-frames >= 1",
+    )
+
+
 def video_config(args: argparse.Namespace):
     from lightcrew.sim.run_config import VideoConfig
 
@@ -86,12 +96,7 @@ def video_config(args: argparse.Namespace):
             max_frames=args.max_frames,
         )
     except ValueError as error:
-        raise InputError(
-            None,
-            "--width/--height/--fps/--max-frames",
-            str(error),
-            "use even sizes, fps > 0 and max-frames >= 1",
-        ) from None
+        raise video_arguments_error(error) from None
 
 
 def run(args: argparse.Namespace) -> int:
