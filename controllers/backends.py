@@ -10,6 +10,7 @@ Every outcome is counted in :class:`SolveCounters`.
 from __future__ import annotations
 
 import logging
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -63,6 +64,9 @@ class CheckedOutcome:
     cost_by_term: dict[str, float]
     min_constraint: float
     relaxed_m: float = 0.0
+    state: np.ndarray | None = None
+    """The rolled-out state at ``x`` from the compiled check (positions (3N,) m or gimbal yaws
+    (N,) rad), None when not evaluated."""
 
 
 class CheckedSolver:
@@ -95,21 +99,24 @@ class CheckedSolver:
         self.validate = None
 
     def check(self, x: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray):
-        """(passes, cost by term, min g) of a candidate decision vector.
+        """(passes, cost by term, min g, rolled-out state) of a candidate decision vector.
 
         Besides g ≥ −tolerance and the bounds, ``self.validate(x)`` (set by the caller, e.g. the
         exact clearance to every obstacle of the map, given ``x`` and the rolled-out state)
         must hold.
         """
-        if not np.all(np.isfinite(x)):
-            return False, np.full(len(self.problem.term_names), np.nan), -np.inf
+        if not np.isfinite(x).all():
+            return False, np.full(len(self.problem.term_names), np.nan), -np.inf, None
         terms, g, state = self.functions.evaluate_with_state(x, p)
         min_g = float(g.min()) if g.size else np.inf
-        in_bounds = bool(np.all(x >= lbx - 1e-7) and np.all(x <= ubx + 1e-7))
-        ok = in_bounds and min_g >= -CONSTRAINT_TOLERANCE and bool(np.all(np.isfinite(terms)))
+        ok = (
+            min_g >= -CONSTRAINT_TOLERANCE
+            and bool((x >= lbx - 1e-7).all() and (x <= ubx + 1e-7).all())
+            and math.isfinite(float(terms.sum()))
+        )
         if ok and self.validate is not None:
             ok = bool(self.validate(x, state))
-        return ok, terms, min_g
+        return ok, terms, min_g, state
 
     def _run(self, solver, x0, p, lbx, ubx, cold=False) -> RawSolution | None:
         try:
@@ -150,23 +157,24 @@ class CheckedSolver:
                 continue
             elapsed_ms += raw.solve_time_ms
             iterations += raw.iterations
-            ok, terms, min_g = self.check(raw.x, p, lbx, ubx)
+            ok, terms, min_g, state = self.check(raw.x, p, lbx, ubx)
             if ok:
-                return self._outcome(raw.x, status, iterations, elapsed_ms, terms, min_g)
-        _, terms, min_g = self.check(x0, p, lbx, ubx)
-        return self._outcome(x0, "fallback_shifted", iterations, elapsed_ms, terms, min_g)
+                return self._outcome(raw.x, status, iterations, elapsed_ms, terms, min_g, state)
+        _, terms, min_g, state = self.check(x0, p, lbx, ubx)
+        return self._outcome(x0, "fallback_shifted", iterations, elapsed_ms, terms, min_g, state)
 
     def record(self, status: str) -> None:
         """Count one kept outcome."""
         self.counters.by_status[status] += 1
 
-    def _outcome(self, x, status, iterations, elapsed_ms, terms, min_g) -> CheckedOutcome:
+    def _outcome(self, x, status, iterations, elapsed_ms, terms, min_g, state) -> CheckedOutcome:
         if self._record:
             self.record(status)
-        by_term = dict(zip(self.problem.term_names, map(float, terms), strict=True))
+        by_term = dict(zip(self.problem.term_names, terms.tolist(), strict=True))
         return CheckedOutcome(
-            x, status, iterations, elapsed_ms, float(np.sum(terms)), by_term, float(min_g)
-        )
+            x, status, iterations, elapsed_ms, float(terms.sum()), by_term, float(min_g),
+            state=state,
+        )  # fmt: skip
 
 
 _PROBLEM_CACHE: dict[tuple, tuple[ProblemDefinition, dict]] = {}

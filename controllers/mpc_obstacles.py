@@ -96,19 +96,47 @@ class ObstacleSlots:
             else np.zeros((0, SLOT_SIZE))
         )
         self._submaps: dict[tuple[int, ...], ObstacleMap] = {}
+        # Box-frame coordinates of all boxes in one product: q = p·W − o, with W the stacked
+        # rotations (3, 3n) and o the centres in box frames (half the cost of the einsum form).
+        rotation = self.boxes[:, 3:12].reshape(-1, 3, 3)
+        self._world_to_boxes = rotation.transpose(1, 0, 2).reshape(3, -1).copy()
+        self._box_offsets = np.einsum("sj,sji->si", self.boxes[:, 0:3], rotation).ravel()
+        self._half = self.boxes[:, 12:15]
+        self._rounding = self.boxes[:, 15]
+
+    def clearances(self, points_m: np.ndarray) -> np.ndarray:
+        """Rounded-box distances (lower bounds of the exact ones) of every obstacle to the
+        nearest of ``points_m`` (..., M, 3): (..., n), m (leading axes are batches)."""
+        points = np.asarray(points_m, dtype=float)
+        count = len(self.boxes)
+        q = points @ self._world_to_boxes - self._box_offsets
+        q = q.reshape(*points.shape[:-1], count, 3)
+        excess = np.abs(q)
+        excess -= self._half
+        outer = np.maximum(excess, 0.0)
+        distance = np.sqrt(np.einsum("...i,...i->...", outer, outer) + _NORM_EPS2)
+        distance += np.minimum(excess.max(axis=-1), 0.0)
+        return distance.min(axis=-2) - self._rounding
 
     def nearest(self, points_m: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
         """The ``count`` obstacles nearest to any of ``points_m`` (M, 3), nearest first.
 
         Returns their (count, 16) slots (padded with far-away slots) and their indices.
         """
-        out = np.tile(far_slot(), (count, 1))
+        return self.nearest_many(np.asarray(points_m, dtype=float)[None], count)[0]
+
+    def nearest_many(self, points_m: np.ndarray, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """:meth:`nearest` for each of U point sets (U, M, 3) in one vectorised call."""
+        empty = np.tile(far_slot(), (count, 1))
         if count == 0 or len(self.boxes) == 0:
-            return out, np.zeros(0, dtype=int)
-        clearance = rounded_box_distances(points_m, self.boxes).min(axis=0)
-        chosen = np.argsort(clearance)[:count]
-        out[: chosen.size] = self.boxes[chosen]
-        return out, chosen
+            return [(empty.copy(), np.zeros(0, dtype=int)) for _ in range(len(points_m))]
+        order = np.argsort(self.clearances(points_m), axis=-1)[:, :count]
+        out = []
+        for chosen in order:
+            slots = empty.copy()
+            slots[: chosen.size] = self.boxes[chosen]
+            out.append((slots, chosen))
+        return out
 
     def bound_distances(self, points_m: np.ndarray) -> np.ndarray:
         """Rounded-box distances of points to every obstacle, (M, n), m (≤ the exact ones)."""
@@ -127,7 +155,7 @@ class ObstacleSlots:
         if len(self.map.obstacles) == 0:
             return np.inf
         points = np.atleast_2d(points_m)
-        bounds = rounded_box_distances(points, self.boxes).min(axis=0)
+        bounds = self.clearances(points)
         if skip is not None and skip.size:
             bounds[skip] = np.inf
         close = np.flatnonzero(bounds < enough_m)

@@ -56,6 +56,14 @@ class Plan:
             self.start_pose, self.inputs[:, 0], self.inputs[:, 1], self.inputs[:, 2], self.step_s
         )
 
+    def seed_positions(self, positions_m: np.ndarray) -> None:
+        """Take the positions (N, 3) m as already rolled out from the inputs (the compiled check
+        of a solve computes them: the plan is then exactly what was checked); headings follow
+        from the inputs, θ_k = θ_0 + Σ_{i≤k} K_i v_i Δt."""
+        turns = self.inputs[:, 2] * self.inputs[:, 0] * self.step_s
+        headings = self.start_pose[3] + np.cumsum(turns)
+        self.__dict__["_rollout"] = (np.asarray(positions_m, dtype=float), headings)
+
     @property
     def positions_m(self) -> np.ndarray:
         """Positions at transition points 1..N, (N, 3), m (computed once)."""

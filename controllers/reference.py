@@ -56,7 +56,7 @@ class MissionReference:
             raise ValueError("need at least one lighting segment")
         starts = np.array([s.t_start_s for s in self.segments])
         object.__setattr__(self, "waypoint_times_s", times)
-        object.__setattr__(self, "_starts", starts)
+        object.__setattr__(self, "_later_starts", starts[1:])
         object.__setattr__(self, "_targets", np.array([s.ooi_target_m for s in self.segments]))
 
     def expert_positions(self, times_s: np.ndarray) -> np.ndarray:
@@ -72,8 +72,8 @@ class MissionReference:
 
     def segment_indices(self, times_s: np.ndarray) -> np.ndarray:
         """Index of the segment active at each time, (M,) int."""
-        index = np.searchsorted(self._starts, np.asarray(times_s, dtype=float), side="right") - 1
-        return np.clip(index, 0, len(self.segments) - 1)
+        # Counting the later starts passed gives the index, clipped to [0, S − 1] for free.
+        return np.searchsorted(self._later_starts, np.asarray(times_s, dtype=float), side="right")
 
     def ooi_targets(self, times_s: np.ndarray) -> np.ndarray:
         """OoI target point filmed at each time, (M, 3), m."""

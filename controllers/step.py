@@ -314,6 +314,11 @@ class FormationMPC:
         """Members whose position solves are made to fail until a time: name → (end s, mode)."""
         self._failure_streak = dict.fromkeys(self.names, 0)
         self._view: dict[str, Plan] = {}
+        self._view_positions = np.zeros((len(self.names), n, 3))
+        """Positions of ``_view``'s plans in ``names`` order, (U, N, 3) m."""
+        self._others_buffer = np.full((slots, n, 3), FAR_AWAY_M)
+        self._near_obstacles: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._step_targets: tuple[float, np.ndarray] = (math.nan, np.zeros((n, 3)))
         self._seed_wait: dict[str, int] = {}
         self.solve_log: list | None = None
         """Set to a list to collect ``(CheckedSolver, x0, p, lbx, ubx, kept outcome)`` per solve
@@ -354,7 +359,7 @@ class FormationMPC:
         offsets = np.repeat(self.distance_offsets_m, n)
         positions = desired_light_positions_along(
             np.tile(leader_plan.positions_m, (count, 1)),
-            np.tile(self.reference.ooi_targets(leader_plan.times_s), (count, 1)),
+            np.tile(self._ooi_targets(leader_plan), (count, 1)),
             np.tile(self._seg_normal[segment], (count, 1)),
             self._chi[segment, :count].T.ravel(),
             self._elevation[segment, :count].T.ravel(),
@@ -438,6 +443,7 @@ class FormationMPC:
         received = self.exchange.latest(name, time_s)
         if received is plan:
             self._view[name] = self.exchange.noisy(plan)
+            self._view_positions[self.names.index(name)] = self._view[name].positions_m
 
     def _forced(self, name: str, time_s: float) -> str | None:
         entry = self.forced_failures.get(name)
@@ -472,11 +478,13 @@ class FormationMPC:
         return replace(braked, gimbal_rates_rad_s=plan.gimbal_rates_rad_s)
 
     def _others(self, exclude: str) -> np.ndarray:
-        n = self.params.horizon_steps
-        others = np.full((self.slots, n, 3), FAR_AWAY_M)
-        rows = [self._view[name].positions_m for name in self.names if name != exclude]
-        if rows:
-            others[: len(rows)] = np.asarray(rows)
+        """The teammates' plan positions as ``exclude`` sees them, padded far away,
+        (slots, N, 3) m (a buffer reused by every call: the parameter vector copies it)."""
+        i = self.names.index(exclude)
+        view = self._view_positions
+        others = self._others_buffer
+        others[:i] = view[:i]
+        others[i : len(view) - 1] = view[i + 1 :]
         return others
 
     def _log(self, solver: _Solver, x0: np.ndarray, outcome) -> None:
@@ -560,8 +568,7 @@ class FormationMPC:
         solver.set("z_min", min(z_low, z_now))
         solver.set("z_max", max(z_high, z_now))
         solver.set("others", self._others(name))
-        near = np.vstack([state.position_m[None], previous.positions_m])
-        slots, in_slots = self.obstacles.nearest(near, self.obstacle_slots)
+        slots, in_slots = self._near_obstacles[name]
         solver.set("obstacles", slots)
         checked = solver.checked
         r_a_slice = solver.slices["r_a"]
@@ -602,6 +609,8 @@ class FormationMPC:
             previous_gimbal_rate=warm.previous_gimbal_rate,
             gimbal_pitch_rad=warm.gimbal_pitch_rad,
         )
+        if outcome.state is not None:
+            plan.seed_positions(outcome.state.reshape(n, 3))
         return plan, outcome, warm
 
     def _measured_input(self, state: UAVState, planned: np.ndarray) -> np.ndarray:
@@ -620,10 +629,30 @@ class FormationMPC:
             ]
         )
 
+    def _find_near_obstacles(self, states: Mapping[str, UAVState]) -> None:
+        """The obstacle slots of every UAV solved this step, in one vectorised search: the
+        obstacles nearest to where it is and to its previous plan."""
+        solved = [name for name in self.names if name not in self.halted]
+        if not solved:
+            return
+        near = np.stack(
+            [np.vstack([states[name].position_m[None], self.plans[name].positions_m])
+             for name in solved]
+        )  # fmt: skip
+        found = self.obstacles.nearest_many(near, self.obstacle_slots)
+        self._near_obstacles = dict(zip(solved, found, strict=True))
+
+    def _ooi_targets(self, plan: Plan) -> np.ndarray:
+        """OoI targets at ``plan``'s transition points, (N, 3) m (this step's, computed once)."""
+        start_s, targets = self._step_targets
+        if plan.start_time_s == start_s and plan.horizon_steps == len(targets):
+            return targets
+        return self.reference.ooi_targets(plan.times_s)
+
     def _solve_heading(
         self, solver: _Solver, plan: Plan, warm: Plan, state: UAVState, log: bool = True
     ):
-        targets = self.reference.ooi_targets(plan.times_s)
+        targets = self._ooi_targets(plan)
         delta = targets - plan.positions_m
         desired = np.arctan2(delta[:, 1], delta[:, 0])
         aim = np.arctan2(delta[:, 2], np.hypot(delta[:, 0], delta[:, 1]))
@@ -654,16 +683,19 @@ class FormationMPC:
         if not self.plans:
             self.reset(time_s, states)
         self._view = self.monitor.team_view(self.exchange, time_s, states)
+        self._view_positions[:] = [self._view[name].positions_m for name in self.names]
         self._update_roles(time_s)
         p = self.params
         times = time_s + p.step_s * np.arange(1, p.horizon_steps + 1)
+        self._step_targets = (time_s, self.reference.ooi_targets(times))
+        self._find_near_obstacles(states)
         results: list[SolveResult] = []
         leader_state = states[LEADER]
         intended = None
         if LEADER not in self.halted:
             expert = self.reference.expert_positions(times)
             self._leader.set("expert_path", expert)
-            self._leader.set("ooi_target", self.reference.ooi_targets(times))
+            self._leader.set("ooi_target", self._step_targets[1])
             plan, outcome, warm = self._solve_position(
                 self._leader, LEADER, leader_state, time_s, expert[-1]
             )
@@ -713,11 +745,11 @@ class FormationMPC:
 def _failed_outcome(solver: _Solver, x0: np.ndarray) -> CheckedOutcome:
     """An injected failure: the shifted previous plan kept, as after a real failed solve."""
     x = np.clip(x0, solver.lbx, solver.ubx)
-    _, terms, min_g = solver.checked.check(x, solver.p, solver.lbx, solver.ubx)
+    _, terms, min_g, state = solver.checked.check(x, solver.p, solver.lbx, solver.ubx)
     names = solver.checked.problem.term_names
     by_term = dict(zip(names, map(float, terms), strict=True))
     cost = float(np.sum(terms))
-    return CheckedOutcome(x, "fallback_shifted", 0, 0.0, cost, by_term, float(min_g))
+    return CheckedOutcome(x, "fallback_shifted", 0, 0.0, cost, by_term, float(min_g), state=state)
 
 
 def rate_limited(values: np.ndarray, start: float, max_step: float) -> np.ndarray:

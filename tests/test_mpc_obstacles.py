@@ -77,3 +77,22 @@ def test_casadi_and_numpy_forms_agree_and_slots_pick_the_nearest():
     full = slots.exact_clearance(near_cylinder)
     assert full == slots.map.signed_distance(near_cylinder).min()
     assert slots.exact_clearance(near_cylinder, skip=indices[:1]) > full
+
+
+def test_batched_clearances_equal_the_per_point_distances():
+    slots = _slots()
+    rng = np.random.default_rng(9)
+    points = rng.uniform(-4, 4, (3, 9, 3))
+    batched = slots.clearances(points)
+    assert batched.shape == (3, len(slots.boxes))
+    for batch, values in zip(points, batched, strict=True):
+        expected = rounded_box_distances(batch, slots.boxes).min(axis=0)
+        np.testing.assert_allclose(values, expected, atol=1e-12)
+        assert np.array_equal(slots.nearest(batch, 3)[1], np.argsort(expected)[:3])
+    many = slots.nearest_many(points, 3)
+    for (chosen, indices), batch in zip(many, points, strict=True):
+        single_chosen, single_indices = slots.nearest(batch, 3)
+        assert np.array_equal(indices, single_indices) and np.array_equal(chosen, single_chosen)
+    empty = ObstacleSlots(ObstacleMap.from_obstacles([]))
+    assert empty.clearances(points[0]).shape == (0,)
+    assert empty.nearest(points[0], 2)[1].size == 0
