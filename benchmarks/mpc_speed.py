@@ -6,7 +6,10 @@ Flies the bundled Saint Nicholas tour (27 convex obstacles from ``ObstacleMap.fr
 walls included) with the MPC's own arc model as the plant, for 1 leader + 2 followers and for
 1 + 6, with each backend. Every solve of the fast backend is checked against the converged
 IPOPT optimum of the same problem (same parameters; IPOPT warm-started both from the same warm
-start and from the fast solution, the lower cost counts).
+start and from the fast solution, the lower cost counts). The problems are kept (parameters
+copied) and re-solved after the loop: IPOPT runs between steps would evict the loop's code and
+data from the CPU caches, which an onboard control loop does not suffer (``--interleave``
+re-solves within the loop, as session 2 did, to show the difference).
 
 Per configuration and backend it reports ``step_ms_*`` (solver time of all problems of all UAVs
 in one control step), ``glue_ms_median`` (the rest of the step's Python work), ``subopt_p95``
@@ -132,7 +135,9 @@ def _suboptimality(calls) -> list[tuple[str, float]]:
     return values
 
 
-def run(config: str, backend: str, steps: int, check_optimality: bool) -> dict:
+def run(
+    config: str, backend: str, steps: int, check_optimality: bool, interleave: bool = False
+) -> dict:
     mission, scene, model = load_mission_and_scene(default_mission())
     obstacles = ObstacleMap.from_model(model)
     reference = reference_from_mission(mission.path, scene)
@@ -147,7 +152,7 @@ def run(config: str, backend: str, steps: int, check_optimality: bool) -> dict:
     states = _start_states(mpc, mission.path.positions_m[0], obstacles)
     mpc.reset(0.0, states)
     mpc.solve_log = []
-    step_ms, glue_ms, subopt, violations = [], [], [], 0
+    step_ms, glue_ms, subopt, pending, violations = [], [], [], [], 0
     statuses: dict[str, int] = {}
     relaxed = 0
     try:
@@ -161,11 +166,14 @@ def run(config: str, backend: str, steps: int, check_optimality: bool) -> dict:
             for solve in result.solves:
                 statuses[solve.status] = statuses.get(solve.status, 0) + 1
                 relaxed += solve.relaxed_m > 0
-            if check_optimality:
+            if check_optimality and interleave:
                 subopt += _suboptimality(calls)
+            elif check_optimality:
+                pending += calls  # re-solved after the loop
             states = advance_states(result.plans, mpc.params.applied_steps)
     finally:
         mpc.solve_log = None
+    subopt += _suboptimality(pending)
     step = np.asarray(step_ms)
     report = {
         "step_ms_median": float(np.median(step)),
@@ -205,16 +213,21 @@ def main() -> None:
     parser.add_argument("--json", type=Path, required=True, help="where to write the results")
     parser.add_argument("--steps", type=int, default=300, help="control steps per run")
     parser.add_argument("--warm-cache", action="store_true", help="reuse compiled problems")
+    parser.add_argument(
+        "--interleave", action="store_true", help="re-solve with IPOPT between steps (cold caches)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as cold_cache:
         if not args.warm_cache:
             os.environ["LIGHTCREW_CACHE_DIR"] = cold_cache
-        results: dict = {"machine": _machine()}
+        results: dict = {"machine": _machine(), "optimality_checks_interleaved": args.interleave}
         for config in CONFIGURATIONS:
             results[config] = {}
             for backend in ("fast", "ipopt"):
                 print(f"{config} {backend}: {args.steps} steps ...", flush=True)
-                results[config][backend] = run(config, backend, args.steps, backend == "fast")
+                results[config][backend] = run(
+                    config, backend, args.steps, backend == "fast", args.interleave
+                )
                 print(json.dumps(results[config][backend], indent=1), flush=True)
             fast, ipopt = results[config]["fast"], results[config]["ipopt"]
             results[config]["ipopt_over_fast_step_ms_median"] = (

@@ -80,9 +80,11 @@ class CheckedSolver:
         counters: SolveCounters,
         fast_iterations: int = 15,
         qp_solver: str = "daqp",
+        tolerance: float | None = None,
     ) -> None:
         """``fast_iterations``: the fast solver's most trust-region SQP iterations (it stops
-        earlier once converged); ``qp_solver``: its QP solver inside CasADi."""
+        earlier once converged); ``qp_solver``: its QP solver inside CasADi; ``tolerance``: its
+        stopping tolerance (None: :class:`FastSolver`'s default)."""
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
         self.problem = problem
@@ -90,8 +92,9 @@ class CheckedSolver:
         self.counters = counters
         self.functions = ProblemFunctions(problem, compiled)
         self.ipopt = IpoptSolver(problem)
+        options = {} if tolerance is None else {"tolerance": tolerance}
         self.fast = (
-            FastSolver(problem, compiled, fast_iterations, qp_solver=qp_solver)
+            FastSolver(problem, compiled, fast_iterations, qp_solver=qp_solver, **options)
             if backend == "fast"
             else None
         )

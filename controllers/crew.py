@@ -124,9 +124,16 @@ def aligned(plan: Plan, time_s: float) -> Plan:
 
 def expected_position(plan: Plan, time_s: float) -> np.ndarray:
     """Where ``plan`` puts its UAV at ``time_s`` (linear between transition points), m."""
-    points = np.vstack([plan.start_pose[:3], plan.positions_m])
-    times = np.concatenate([[plan.start_time_s], plan.times_s])
-    return np.array([np.interp(time_s, times, points[:, i]) for i in range(3)])
+    # The transition points are step_s apart: index arithmetic instead of np.interp (3 calls).
+    progress = (time_s - plan.start_time_s) / plan.step_s
+    if progress <= 0.0:
+        return plan.start_pose[:3].copy()
+    positions = plan.positions_m
+    k = math.floor(progress)
+    if k >= len(positions):
+        return positions[-1].copy()
+    before = plan.start_pose[:3] if k == 0 else positions[k - 1]
+    return before + (progress - k) * (positions[k] - before)
 
 
 class CrewMonitor:

@@ -164,7 +164,7 @@ class StepResult:
     time_s: float
     plans: dict[str, Plan]
     solves: tuple[SolveResult, ...]
-    solver_time_ms: float  # sum of the solves' times
+    solver_time_ms: float  # sum of the solves' times (the camera's intended heading included)
     glue_time_ms: float  # the rest of the step's Python work
 
     @property

@@ -147,13 +147,18 @@ def _linearisation_functions(problem: ProblemDefinition) -> list[ca.Function]:
         ca.sumsqr(r_value),
     ]
     linearise = ca.Function(f"{problem.name}_linearise", [x, p], outputs, {"cse": True})
+    # The merit of a trial point alone (no derivatives): most trial points end the solve or are
+    # rejected, and then their Jacobians would be thrown away.
+    merit = ca.Function(
+        f"{problem.name}_merit", [x, p], [outputs[3], outputs[4], outputs[5]], {"cse": True}
+    )
     evaluate = ca.Function(
         f"{problem.name}_evaluate",
         [x, p],
         [problem.term_costs(), problem.constraints(), problem.state_of_inputs],
         {"cse": True},
     )
-    return [linearise, evaluate]
+    return [linearise, merit, evaluate]
 
 
 def compile_problems(problems: list[ProblemDefinition]) -> dict[str, dict[str, ca.Function]]:
@@ -168,14 +173,16 @@ class FastSolver:
     """Trust-region generalised Gauss-Newton SQP, stopped early, fused into one CasADi call.
 
     Each iteration solves the Gauss-Newton QP (qpOASES or DAQP) inside a box trust region
-    (a share ``radius`` of each input's range), linearises at the candidate and accepts it
-    when the l1 merit ``J + penalty·Σ max(0, −g)`` falls by at least a tenth of what the QP
-    model predicted; the radius shrinks on a poor step and grows on a good full step. It stops
-    when an accepted step predicts less than ``tolerance``·max(J, ``cost_floor``) of further
-    decrease or moves no input by more than ``step_tolerance`` of its range, or after
-    ``max_iterations``. Finished iterations are skipped (CasADi ``Function.conditional``), so
-    one buffered call runs only the iterations a solve needs (measured in docs/mpc.md: a fixed
-    iteration count cycled between two plans on a third of the follower problems).
+    (a share ``radius`` of each input's range) and accepts the candidate when the l1 merit
+    ``J + penalty·Σ max(0, −g)`` falls by at least a tenth of what the QP model predicted. The
+    candidate's merit comes from a derivative-free function; it is linearised only when it is
+    accepted and the solve goes on (most candidates end the solve or are rejected). The radius
+    shrinks on a poor step and grows on a good full step. It stops when an accepted step
+    predicts less than ``tolerance``·max(J, ``cost_floor``) of further decrease or moves no
+    input by more than ``step_tolerance`` of its range, or after ``max_iterations``. Finished
+    iterations are skipped (CasADi ``Function.conditional``), so one buffered call runs only the
+    iterations a solve needs (measured in docs/mpc.md: a fixed iteration count cycled between two
+    plans on a third of the follower problems).
     """
 
     def __init__(
@@ -200,6 +207,7 @@ class FastSolver:
         self.problem = problem
         self.max_iterations = max_iterations
         linearise = compiled[f"{problem.name}_linearise"]
+        merit_at = compiled[f"{problem.name}_merit"]
         n_x = problem.n_x
         x = ca.MX.sym("x", n_x)
         p = ca.MX.sym("p", problem.layout.size)
@@ -235,7 +243,7 @@ class FastSolver:
         # A failed QP may return anything: keep the step inside the trust box and the bounds.
         step = ca.fmin(ca.fmax(solution["x"], low), high)
         candidate = x + step
-        c_hessian, c_gradient, c_jacobian, c_below, c_above, c_cost = linearise(candidate, p)
+        c_below, c_above, c_cost = merit_at(candidate, p)
         c_merit = c_cost + penalty * violation(c_below, c_above)
         # Gauss-Newton model: J(x + s) ≈ J(x) + 2·(½ sᵀHs + gᵀs); the QP removes the violation.
         predicted = -2.0 * solution["cost"] + penalty * violation(data[3], data[4])
@@ -259,9 +267,16 @@ class FastSolver:
             size < step_tolerance,
         )
         finished = ca.logic_or(small, new_radius < min_radius)
-        taken = [ca.if_else(accept, new, old) for new, old in
-                 zip((candidate, c_hessian, c_gradient, c_jacobian, c_below, c_above), (x, *data),
-                     strict=True)]  # fmt: skip
+        # Linearise the accepted candidate only when another iteration will use it.
+        at = ca.MX.sym("at", n_x)
+        relinearise = ca.Function.conditional(
+            f"{problem.name}_tr_relinearise",
+            [ca.Function(f"{problem.name}_tr_at", [at, p, *data], list(linearise(at, p))[:5])],
+            ca.Function(f"{problem.name}_tr_keep", [at, p, *data], data),
+        )
+        go_on = ca.logic_and(accept, ca.logic_not(finished))
+        c_data = relinearise(ca.logic_not(go_on), candidate, p, *data)
+        taken = [ca.if_else(accept, candidate, x), *c_data]
         iterate = ca.Function(
             f"{problem.name}_tr_iteration",
             [*state, p, lbx, ubx],

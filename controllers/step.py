@@ -74,6 +74,13 @@ LEADER_WEIGHTS = (
     "epsilon_excess_share",
 )
 FOLLOWER_WEIGHTS = ("vartheta", "iota1", "iota2", "iota3", "kappa", "lam", "mu")
+FOLLOWER_TOLERANCE = 2e-3
+"""Stopping tolerance of the followers' fast position solves (the solver's default, 5e-4, for
+the leader and the headings). A follower re-plans every step against the leader's new plan, so
+its optimum moves further between steps than the last 0.1 % of cost buys, and no one plans
+against its cost; the leader's plan sets the camera path for the whole crew. At 2e-3 the
+followers' solves need 20 % fewer iterations (7-UAV benchmark, docs/mpc.md), their excess cost
+over IPOPT stays under 0.1 % (p95)."""
 BRAKE_AFTER_FAILURES = 2
 """Consecutive failed position solves (shifted previous plan kept) before braking to hover."""
 
@@ -166,8 +173,9 @@ class FormationMPC:
         fov_horizontal_deg: float = 90.0,
         aspect: float = 4.0 / 3.0,
         geometry: FormationGeometry | None = None,
-        fast_iterations: int = 15,
+        fast_iterations: int = 8,
         heading_iterations: int = 8,
+        follower_tolerance: float = FOLLOWER_TOLERANCE,
         team_slots: int | None = None,
         distance_offsets_m: Sequence[float] | None = None,
         obstacle_slots: int = 4,
@@ -179,6 +187,9 @@ class FormationMPC:
         position problem reserves; unused slots are padded far away. ``fast_iterations`` and
         ``heading_iterations``: the most trust-region SQP iterations of the fast backend for the
         position and the (almost linear) heading problems (it stops once converged).
+        ``follower_tolerance``: the fast backend's stopping tolerance (relative predicted
+        decrease) of the followers' position problems; the leader's and the headings' keep the
+        solver's default (see :data:`FOLLOWER_TOLERANCE`).
         ``distance_offsets_m`` (one per follower, default 0) is added to each light's distance,
         so two lights with the same role stand on the same bearing at different distances.
         ``obstacle_slots``: how many of the nearest obstacles each position problem sees (every
@@ -235,8 +246,11 @@ class FormationMPC:
             problem, compiled = built[key]
             heading = key[0] in ("heading", "camera_heading")
             iterations = heading_iterations if heading else fast_iterations
+            tolerance = follower_tolerance if key[0] == "follower_position" else None
             # DAQP: 30-40 µs per position QP where qpOASES took 30-80 (docs/mpc.md).
-            return CheckedSolver(problem, compiled, backend, self.counters, iterations, "daqp")
+            return CheckedSolver(
+                problem, compiled, backend, self.counters, iterations, "daqp", tolerance
+            )
 
         p = params
         position_bounds = (
@@ -594,7 +608,8 @@ class FormationMPC:
             solver.restore()
         checked.record(outcome.status)
         self._log(solver, x0, outcome)
-        outcome = replace(outcome, relaxed_m=relaxed_m)
+        if relaxed_m:
+            outcome = replace(outcome, relaxed_m=relaxed_m)
         n = self.params.horizon_steps
         inputs = outcome.x.reshape(3, n).T
         plan = Plan(
@@ -692,6 +707,7 @@ class FormationMPC:
         results: list[SolveResult] = []
         leader_state = states[LEADER]
         intended = None
+        extra_solver_ms = 0.0  # solves that are not a result of their own (intended heading)
         if LEADER not in self.halted:
             expert = self.reference.expert_positions(times)
             self._leader.set("expert_path", expert)
@@ -704,9 +720,10 @@ class FormationMPC:
             self._camera.set("camera_position", plan.positions_m)
             self._camera.set("others", self._others(LEADER))
             # Where the camera would look without its pan barrier: shown to the lights.
-            intended, _ = self._solve_heading(
+            intended, intended_outcome = self._solve_heading(
                 self._camera_intended, plan, warm, leader_state, log=False
             )
+            extra_solver_ms = intended_outcome.solve_time_ms
             plan, outcome = self._solve_heading(self._camera, plan, warm, leader_state)
             results.append(_result(LEADER, "camera_heading", outcome))
             self.plans[LEADER] = plan
@@ -737,7 +754,7 @@ class FormationMPC:
             results.append(_result(name, "light_heading", outcome))
             self.plans[name] = f_plan
             self._publish(name, f_plan, time_s)
-        solver_ms = sum(r.solve_time_ms for r in results)
+        solver_ms = sum(r.solve_time_ms for r in results) + extra_solver_ms
         total_ms = (time.perf_counter() - started) * 1e3
         return StepResult(time_s, dict(self.plans), tuple(results), solver_ms, total_ms - solver_ms)
 

@@ -3,9 +3,9 @@
 :meth:`lightcrew.sim.flight_controller.FlightController._inner` runs at 500 Hz per UAV; in plain
 Python it costs about 5.4 µs a call (this machine): for three UAVs, half of a physics step. This
 module holds the same computation as C source (:data:`C_SOURCE`), compiled with gcc
-once and cached on disk by a hash of the code and flags (``$LIGHTCREW_CACHE_DIR`` or
-``~/.cache/lightcrew/fc``), and called through ``ctypes`` on one buffer of doubles per UAV
-(:class:`Slot`): about 1.7 µs a call, the Python side included.
+once and cached on disk by a hash of the code and flags (:mod:`lightcrew.native`;
+``$LIGHTCREW_CACHE_DIR`` or ``~/.cache/lightcrew/fc``), and called through ``ctypes`` on one
+buffer of doubles per UAV (:class:`Slot`): about 1.7 µs a call, the Python side included.
 
 The C code is the Python code of ``FlightController._inner_python`` operation for operation, in
 the same order, compiled without fast-math and without contraction into fused multiply-adds
@@ -18,16 +18,15 @@ missing or the build fails, :func:`kernel` returns None and the controller runs 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import logging
 import os
-import subprocess
-import tempfile
 from pathlib import Path
+
+from lightcrew import native
 
 LOGGER = logging.getLogger(__name__)
 
-COMPILER = "gcc"
+CACHE_SUBFOLDER = "fc"
 COMPILE_FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
 
 # Buffer layout (doubles): inputs, state, outputs, then the constants of one controller.
@@ -179,31 +178,11 @@ _TRIED = False
 
 def cache_dir() -> Path:
     """Folder holding the compiled library (created)."""
-    root = os.environ.get("LIGHTCREW_CACHE_DIR")
-    path = Path(root) if root else Path.home() / ".cache" / "lightcrew" / "fc"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    return native.cache_dir(CACHE_SUBFOLDER)
 
 
 def _build() -> Path:
-    digest = hashlib.sha256((C_SOURCE + " ".join(COMPILE_FLAGS)).encode()).hexdigest()[:16]
-    library = cache_dir() / f"rate_loop_{digest}.so"
-    if library.exists():
-        return library
-    with tempfile.TemporaryDirectory(dir=cache_dir()) as build:
-        source = Path(build) / "rate_loop.c"
-        source.write_text(C_SOURCE)
-        partial = Path(build) / library.name
-        done = subprocess.run(
-            [COMPILER, *COMPILE_FLAGS, str(source), "-o", str(partial), "-lm"],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        if done.returncode != 0:
-            raise RuntimeError(f"gcc failed on the rate loop: {done.stderr[-2000:]}")
-        os.replace(partial, library)  # atomic: other processes never load half a file
-    return library
+    return native.build_library("rate_loop", C_SOURCE, COMPILE_FLAGS, CACHE_SUBFOLDER)
 
 
 def kernel() -> ctypes._CFuncPtr | None:

@@ -6,7 +6,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from lightcrew.controllers.arc_model import rollout, rollout_gimbal, rollout_sx, sample_arc
+from lightcrew.controllers.arc_model import (
+    _rollout_scalar,
+    rollout,
+    rollout_gimbal,
+    rollout_sx,
+    sample_arc,
+)
 
 
 def _integrate(pose0, v, w, curvature, step_s, substeps=2000):
@@ -82,3 +88,18 @@ def test_sample_arc_is_consistent_with_the_rollout_and_its_derivatives():
 
 def test_gimbal_rollout_integrates_rates():
     np.testing.assert_allclose(rollout_gimbal(0.5, [0.2, -0.4, 0.0], 0.5), [0.6, 0.4, 0.4])
+
+
+@pytest.mark.parametrize("n", [8, 40])
+def test_single_plan_loop_equals_the_batched_form(n):
+    """Short single plans take a plain loop, batches the vectorised form: same positions."""
+    rng = np.random.default_rng(11)
+    v, w, curvature = rng.uniform(-0.5, 1.5, n), rng.uniform(-1, 1, n), rng.uniform(-1.5, 1.5, n)
+    curvature[1] = 0.0
+    pose0 = np.array([0.5, -0.2, 1.0, 2.7])
+    single = rollout(pose0, v, w, curvature, 0.5)
+    batched = rollout(pose0[None], v[None], w[None], curvature[None], 0.5)
+    loop = _rollout_scalar(pose0, v, w, curvature, 0.5)
+    for got in (single, loop):
+        np.testing.assert_allclose(got[0], batched[0][0], atol=1e-12)
+        np.testing.assert_allclose(got[1], batched[1][0], atol=1e-12)

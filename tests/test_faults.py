@@ -93,6 +93,12 @@ def test_stale_plan_is_aligned_in_time() -> None:
     assert moved.start_time_s == pytest.approx(1.0)
     np.testing.assert_allclose(moved.start_pose[:3], plan.positions_m[1])
     np.testing.assert_allclose(expected_position(plan, 0.75), [0.75, 0.0, 2.0], atol=1e-9)
+    # Linear between transition points, held before the start and after the end.
+    points = np.vstack([plan.start_pose[:3], plan.positions_m])
+    times = np.concatenate([[plan.start_time_s], plan.times_s])
+    for t in (-1.0, 0.0, 0.2, 0.5, 1.3, times[-1], times[-1] + 2.0):
+        expected = [np.interp(t, times, points[:, i]) for i in range(3)]
+        np.testing.assert_allclose(expected_position(plan, t), expected, atol=1e-12)
 
 
 def test_monitor_loses_a_silent_member_and_one_off_its_plan_then_rejoins() -> None:
