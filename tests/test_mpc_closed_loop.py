@@ -102,6 +102,39 @@ def test_fast_backend_matches_ipopt_along_the_dodge():
     assert worst <= 0.01
 
 
+def test_fast_follower_solves_stay_near_the_ipopt_optimum():
+    """The followers' looser stopping tolerance (step.FOLLOWER_TOLERANCE) costs little: every
+    follower position solve of a formation flight with a moving leader against IPOPT."""
+    reference = MissionReference(
+        np.array([0.0, 30.0]),
+        np.array([[44.0, 0.0, 1.5], [56.0, 4.0, 2.0]]),
+        (segment(0, 60, [50.0, 6.0, 2.0], [0, -1, 0]),),
+    )
+    mpc = make_mpc(reference)
+    states = {"leader": state(44, 0, 1.5), "follower_1": state(41, -2, 1.5),
+              "follower_2": state(47, -2.5, 1.5)}  # fmt: skip
+    mpc.solve_log = []
+    fly(mpc, states, 40)
+    excess = []
+    for checked, x0, p, lbx, ubx, outcome in mpc.solve_log:
+        if checked.problem.kind != "follower_position":
+            continue
+        if outcome.status != "ok":  # a fallback's plan is IPOPT's own (or the warm start)
+            continue
+        # IPOPT from the same warm start and from the fast solution; the lower cost counts
+        # (IPOPT's restoration gives up on one early, crowded step the fast solver gets through).
+        costs = [
+            float(np.sum(checked.functions.evaluate(solution.x, p)[0]))
+            for solution in (checked.ipopt.solve(start, p, lbx, ubx) for start in (x0, outcome.x))
+            if solution.success
+        ]
+        if costs:
+            excess.append((outcome.cost - min(costs)) / max(min(costs), 1e-3))
+    assert len(excess) >= 75
+    # p95 5e-4 at the 2e-3 tolerance; a 1e-2 tolerance gives 3.5e-3 and fails this bound.
+    assert np.percentile(excess, 95) <= 0.002 and max(excess) <= 0.03, sorted(excess)[-5:]
+
+
 def test_follower_crossing_the_camera_view_goes_around_the_pyramid():
     class ScriptedCrossing(FormationMPC):
         """The follower's target slides left to right through the view, 1 m above the camera."""
