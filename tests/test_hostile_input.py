@@ -436,6 +436,21 @@ def test_cli_arguments_of_every_command(
     assert_argparse_or_clear(capsys, argv)
 
 
+@pytest.mark.parametrize("command", ["validate", "run", "check", "preview", "batch"])
+def test_an_empty_path_is_a_usage_error(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``Path("")`` is the current folder: ``lightcrew run ""`` once flew the default mission."""
+    argv = [command, ""]
+    if command in ("run", "check", "preview"):
+        argv += ["--out", str(tmp_path / "out")]
+    with pytest.raises(SystemExit) as stop:
+        cli.main(argv)
+    assert stop.value.code == 2
+    assert "empty path" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 VALID_FAULT_SPECS = [
     "follower_stop:fill@20",
     "gust:leader@10,force_n=0;3;0,duration_s=2",

@@ -12,6 +12,8 @@ import argparse
 import os
 from pathlib import Path
 
+from lightcrew.commands import input_path
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -22,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "already finished in --out, and write results.parquet/.csv, summary.json and plots."
         ),
     )
-    parser.add_argument("spec", type=Path, help="batch spec .toml")
+    parser.add_argument("spec", type=input_path, help="batch spec .toml")
     parser.add_argument("--out", type=Path, default=None, help="output folder (resumable)")
     parser.add_argument(
         "--workers",

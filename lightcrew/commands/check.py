@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lightcrew.commands import input_path
 from lightcrew.commands.run import add_fault_argument
 from lightcrew.errors import InputError
 
@@ -47,7 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "--score (they never change the verdict)."
         ),
     )
-    parser.add_argument("missions", nargs="*", help="mission .toml files (default: tour)")
+    parser.add_argument(
+        "missions", nargs="*", type=input_path, help="mission .toml files (default: tour)"
+    )
     parser.add_argument("--seeds", type=int, default=1, help="seeds 0..K-1 per mission (1)")
     parser.add_argument("--out", type=Path, default=Path("runs/check"), help="output folder")
     parser.add_argument("--timeout", type=float, default=None, help="wall-clock budget per run")
@@ -136,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             None, "--workers", f"must be in 1..64, got {args.workers}", "use --workers 2 here"
         )
-    missions = [Path(m) for m in args.missions] or [default_mission()]
+    missions = list(args.missions) or [default_mission()]
     if args.fault:  # a bad --fault or a fault a mission refuses stops the check before flying
         from lightcrew.sim.mission_overrides import load_mission_with_faults
 

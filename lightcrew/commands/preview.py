@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lightcrew.commands import input_path
 from lightcrew.commands.run import video_arguments_error
 
 
@@ -21,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "320x240 pixels, 5 fps, at most 60 frames sampled evenly over the whole mission."
         ),
     )
-    parser.add_argument("mission", help="mission .toml file")
+    parser.add_argument("mission", type=input_path, help="mission .toml file")
     parser.add_argument("--out", required=True, type=Path, help="output folder (created)")
     parser.add_argument("--no-video", action="store_true", help="write the PNG views only")
     parser.add_argument("--width", type=int, default=320, help="video width, px, even (320)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lightcrew.commands import input_path
 from lightcrew.errors import InputError
 
 EXIT_CODES = {"completed": 0, "interrupted": 130}
@@ -53,7 +54,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "status 0 when completed, 1 after an abort, 130 when interrupted, 2 on bad input."
         ),
     )
-    parser.add_argument("mission", nargs="?", default=None, help="mission .toml (default: tour)")
+    parser.add_argument(
+        "mission", nargs="?", default=None, type=input_path, help="mission .toml (default: tour)"
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/latest"), help="output folder")
     parser.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
     parser.add_argument("--no-video", action="store_true", help="no preview/overview videos")
@@ -104,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from lightcrew.sim.run_config import RunConfig
     from lightcrew.sim.runner import run_mission
 
-    mission = Path(args.mission) if args.mission else default_mission()
+    mission = args.mission if args.mission is not None else default_mission()
     try:
         config = RunConfig(
             out_dir=args.out,

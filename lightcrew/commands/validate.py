@@ -10,6 +10,7 @@ import argparse
 import json
 from typing import Any
 
+from lightcrew.commands import input_path
 from lightcrew.errors import LightcrewError
 
 
@@ -23,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "jumps, clipped light distances) do not make a mission invalid."
         ),
     )
-    parser.add_argument("mission", help="mission .toml file")
+    parser.add_argument("mission", type=input_path, help="mission .toml file")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.set_defaults(handler=run)
 
