@@ -78,9 +78,9 @@ FOLLOWER_TOLERANCE = 2e-3
 """Stopping tolerance of the followers' fast position solves (the solver's default, 5e-4, for
 the leader and the headings). A follower re-plans every step against the leader's new plan, so
 its optimum moves further between steps than the last 0.1 % of cost buys, and no one plans
-against its cost; the leader's plan sets the camera path for the whole crew. At 2e-3 the
-followers' solves need 20 % fewer iterations (7-UAV benchmark, docs/mpc.md), their excess cost
-over IPOPT stays under 0.1 % (p95)."""
+against its cost; the leader's plan sets the camera path for the whole crew. At 2e-3 instead of
+5e-4 a 7-UAV step takes ~13 % less solver time; the followers' excess cost over IPOPT stays
+under 1 % (p95; docs/mpc.md gives the benchmark's figures)."""
 BRAKE_AFTER_FAILURES = 2
 """Consecutive failed position solves (shifted previous plan kept) before braking to hover."""
 
