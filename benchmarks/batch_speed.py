@@ -28,9 +28,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from lightcrew.batch.runner import run_batch
+from lightcrew.batch.spec import load_batch_spec
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.batch_runner import run_batch
-from lightcrew.sim.batch_spec import load_batch_spec
 
 
 def _children_cpu_s() -> float:

@@ -43,8 +43,8 @@ from lightcrew.controllers.plans import UAVState
 from lightcrew.controllers.reference import reference_from_mission
 from lightcrew.controllers.step import FormationMPC, advance_states
 from lightcrew.controllers.view_pyramid import half_angles_rad, signed_distance
+from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import default_mission
-from lightcrew.sim.mission import load_mission_and_scene
 
 CONFIGURATIONS = {
     "uavs_3": (("key", "fill"), (0.0, 0.0)),

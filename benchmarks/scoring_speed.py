@@ -25,8 +25,8 @@ from pathlib import Path
 import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco renders
 from lightcrew.evaluation.lighting_frames import planned_frame_state, scoring_times
 from lightcrew.evaluation.ooi_scores import LightScorer
+from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.mission import load_mission_and_scene
 
 MISSIONS = ("saint_nicholas/missions/ci_short.toml", "mosaic_wall/missions/raking.toml")
 

@@ -130,8 +130,8 @@ TOUR_SPLIT = (
 def fly_tour() -> dict:
     """One run of the default mission without video or scoring; its metrics.json content."""
     from lightcrew.paths import default_mission
-    from lightcrew.sim.run_config import RunConfig
-    from lightcrew.sim.runner import run_mission
+    from lightcrew.run.config import RunConfig
+    from lightcrew.run.runner import run_mission
 
     with tempfile.TemporaryDirectory() as out:
         config = RunConfig(out_dir=Path(out), video=None, scoring=False, progress=False)

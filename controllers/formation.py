@@ -21,10 +21,11 @@ Roles per technique:
   beside the OoI close to the scanned plane, so their rays graze the surface.
 
 Light distance follows from the requested illuminance of a point source,
-``d = sqrt(I · cos(incidence) / E)`` (:func:`lightcrew.sim.photometry.distance_for_illuminance`,
+``d = sqrt(I · cos(incidence) / E)`` (:func:`lightcrew.photometry.distance_for_illuminance`,
 the renderer's inverse-square model), clipped to the mission's ``[min, max]``. The fill light
 gets ``E / key_fill_ratio``. ``I`` is the mission's ``intensity_cd``: each light's maximum; in
-flight :mod:`lightcrew.sim.light_dimmer` sets each light's intensity from where it actually is, so
+flight :mod:`lightcrew.controllers.light_dimmer` sets each light's intensity from where it
+actually is, so
 that the planned illuminance (and the key:fill ratio) holds where the flown distance drifts.
 """
 
@@ -35,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lightcrew.sim.photometry import distance_for_illuminance
+from lightcrew.photometry import distance_for_illuminance
 
 TECHNIQUES = ("three_point", "side_light")
 ROLES = ("key", "fill", "back", "side")

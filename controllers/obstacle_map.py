@@ -13,24 +13,19 @@ Which geoms count is fixed by docs/scene_convention.md: group-3 geoms of bodies 
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import casadi
 import mujoco
 import numpy as np
 
-OBSTACLE_BODY_PREFIXES = ("wall_", "obstacle_", "ooi_")
-COLLISION_GROUP = 3
+from lightcrew.sim.scene_convention import (
+    CONVEX_GEOM_KINDS,
+    obstacle_collision_geoms,
+)
+
 KINDS = ("box", "sphere", "cylinder", "capsule", "ellipsoid", "mesh")
-CONVEX_GEOM_KINDS = {
-    int(mujoco.mjtGeom.mjGEOM_BOX): "box",
-    int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
-    int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
-    int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
-    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid",
-    int(mujoco.mjtGeom.mjGEOM_MESH): "mesh",
-}
 # Safeguarded Newton iterations for the ellipsoid (same count in numpy and CasADi, so both agree).
 _ELLIPSOID_ITERATIONS = 40
 
@@ -385,26 +380,6 @@ class ObstacleMap:
                 offsets[o.body] = rng.normal(0.0, sigma_m, size=3)
             moved.append(replace(o, position_m=np.asarray(o.position_m) + offsets[o.body]))
         return ObstacleMap(moved)
-
-
-def obstacle_collision_geoms(model: mujoco.MjModel) -> Iterator[tuple[int, str]]:
-    """(geom id, owning body name) of every group-3 geom of a wall_/obstacle_/ooi_* body."""
-    for geom_id in range(model.ngeom):
-        if model.geom_group[geom_id] != COLLISION_GROUP:
-            continue
-        body = owning_obstacle_body(model, int(model.geom_bodyid[geom_id]))
-        if body is not None:
-            yield geom_id, body
-
-
-def owning_obstacle_body(model: mujoco.MjModel, body_id: int) -> str | None:
-    """Name of the nearest body (itself or an ancestor) named wall_/obstacle_/ooi_*, else None."""
-    while body_id > 0:
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body_id) or ""
-        if name.startswith(OBSTACLE_BODY_PREFIXES):
-            return name
-        body_id = int(model.body_parentid[body_id])
-    return None
 
 
 def mesh_hull(model: mujoco.MjModel, mesh_id: int) -> tuple[np.ndarray, np.ndarray]:

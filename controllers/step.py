@@ -46,7 +46,7 @@ from lightcrew.controllers.plans import Plan, SolveResult, StepResult, UAVState,
 from lightcrew.controllers.problems import FAR_AWAY_M
 from lightcrew.controllers.reference import MissionReference
 from lightcrew.controllers.view_pyramid import half_angles_rad
-from lightcrew.sim.photometry import DEFAULT_INTENSITY_CD
+from lightcrew.photometry import DEFAULT_INTENSITY_CD
 
 LEADER = "leader"
 REST_SPEED_M_S = 0.05

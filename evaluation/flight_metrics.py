@@ -73,7 +73,7 @@ def spot_illuminance_lux(
 ) -> np.ndarray:
     """Illuminance a spotlight gives at the target, E = I·cos^n(off-axis)·cos(incidence)/d², lux.
 
-    MuJoCo's shading model with ``attenuation="0 0 1"`` (``sim/photometry.py``); shadows are
+    MuJoCo's shading model with ``attenuation="0 0 1"`` (``lightcrew/photometry.py``); shadows are
     ignored. ``light_dir``: unit optical axis of the spot (..., 3); ``normal``: surface normal.
     """
     to_target = np.asarray(target_m, float) - np.asarray(light_m, float)

@@ -23,8 +23,8 @@ import numpy as np
 from tqdm import tqdm
 
 from lightcrew.evaluation.preflight_geometry import planned_frame
-from lightcrew.sim.mission import Mission
-from lightcrew.sim.photometry import diffuse_from_candela
+from lightcrew.mission.loader import Mission
+from lightcrew.photometry import diffuse_from_candela
 from lightcrew.sim.render import make_renderer
 from lightcrew.sim.scene import SceneInfo
 

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from lightcrew.evaluation.photometric_model import DEFAULT_EXPOSURE, Exposure, Spotlight
-from lightcrew.sim.photometry import diffuse_from_candela
+from lightcrew.photometry import diffuse_from_candela
 from lightcrew.sim.render import make_renderer
 
 REEXPOSE_BELOW = 100

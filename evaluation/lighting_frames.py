@@ -27,9 +27,9 @@ from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.evaluation.light_renders import CameraPose, DronePose
 from lightcrew.evaluation.photometric_model import Spotlight
 from lightcrew.evaluation.preflight_geometry import planned_frame
-from lightcrew.sim.mission import Mission
-from lightcrew.sim.mission_types import Segment
-from lightcrew.sim.photometry import DEFAULT_FULL_SCALE_LUX, candela_from_diffuse
+from lightcrew.mission.loader import Mission
+from lightcrew.mission.types import Segment
+from lightcrew.photometry import DEFAULT_FULL_SCALE_LUX, candela_from_diffuse
 from lightcrew.sim.scene import SceneInfo
 
 DEFAULT_SETTLE_S = 10.0

@@ -23,7 +23,7 @@ from lightcrew.evaluation.ooi_scores import (
     SegmentLighting,
     dose_by_ooi,
 )
-from lightcrew.sim.mission import Mission
+from lightcrew.mission.loader import Mission
 from lightcrew.sim.scene import SceneInfo
 
 

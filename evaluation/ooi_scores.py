@@ -42,8 +42,8 @@ from lightcrew.evaluation.photometric_model import (
     visible_from,
 )
 from lightcrew.evaluation.relief_truth import ReliefTruth, load_relief_truth
-from lightcrew.sim.mission import Mission
-from lightcrew.sim.mission_types import Segment
+from lightcrew.mission.loader import Mission
+from lightcrew.mission.types import Segment
 from lightcrew.sim.scene import SceneInfo
 
 GRAZING_BAND_DEG = (5.0, 15.0)

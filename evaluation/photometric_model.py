@@ -9,7 +9,7 @@ with ``φ`` the angle off the spot axis, ``θ`` the incidence angle on the surfa
 found by ray casting through the scene's visual geoms (``mujoco.mj_multiRay``). The renderer
 draws exactly this with ``diffuse = I / full_scale_lux`` and ``attenuation="0 0 1"``, so a pixel
 of albedo ``ρ`` lit by that light alone reads ``pixel/255 = ρ · E / full_scale_lux``
-(:mod:`lightcrew.sim.photometry`, ``../shared/notes/rendering.md``). World frame ENU, metres.
+(:mod:`lightcrew.photometry`, ``../shared/notes/rendering.md``). World frame ENU, metres.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from lightcrew.sim.photometry import (
+from lightcrew.photometry import (
     DEFAULT_CUTOFF_DEG,
     DEFAULT_EXPONENT,
     DEFAULT_FULL_SCALE_LUX,

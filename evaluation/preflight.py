@@ -23,7 +23,7 @@ from lightcrew.evaluation.preflight_geometry import (
     planned_frame,
     waypoint_clearance_m,
 )
-from lightcrew.sim.mission import Mission
+from lightcrew.mission.loader import Mission
 from lightcrew.sim.scene import SceneInfo
 
 VIEWS = {"top": (0, 1), "side": (0, 2)}

@@ -12,8 +12,8 @@ import numpy as np
 
 from lightcrew.controllers.formation import gimbal_angles_to_target
 from lightcrew.controllers.obstacle_map import ConvexObstacle, ObstacleMap
-from lightcrew.sim.mission import Mission
-from lightcrew.sim.mission_checks import planned_light_illuminance
+from lightcrew.mission.checks import planned_light_illuminance
+from lightcrew.mission.loader import Mission
 from lightcrew.sim.scene import SceneInfo
 
 _RING = 32  # points per circle of a round shape

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -25,7 +26,6 @@ import mujoco
 import numpy as np
 
 from lightcrew.sim.render import make_renderer
-from lightcrew.sim.run_config import VideoConfig
 
 OVERVIEW_DISTANCE_M = 6.0
 OVERVIEW_ELEVATION_DEG = -30.0
@@ -33,6 +33,33 @@ OVERVIEW_HEADLIGHT_AMBIENT = 0.25
 OVERVIEW_HEADLIGHT_DIFFUSE = 0.35
 OVERVIEW_SMOOTHING = 0.2
 """Fraction of the way the chase camera's look-at point moves to the centroid per frame."""
+
+
+@dataclass(frozen=True)
+class VideoConfig:
+    """Videos of a run: ``width`` x ``height`` pixels (even), ``fps`` frames per simulated second.
+
+    ``overview``: also render ``overview.mp4`` from a third-person camera following the
+    formation (rendered without shadows: half the cost). ``max_frames``: stop recording after
+    this many frames (None: the whole run). ``shadow_size``: shadow-map resolution, px.
+    """
+
+    width: int = 640
+    height: int = 480
+    fps: float = 10.0
+    overview: bool = True
+    max_frames: int | None = None
+    shadow_size: int = 1024
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0 or self.width % 2 or self.height % 2:
+            raise ValueError(
+                f"video size must be positive and even, got {self.width}x{self.height}"
+            )
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"video fps must be > 0, got {self.fps}")
+        if self.max_frames is not None and self.max_frames < 1:
+            raise ValueError(f"max_frames must be >= 1, got {self.max_frames}")
 
 
 def _writer(path: Path, fps: float):

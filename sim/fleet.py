@@ -17,12 +17,12 @@ from typing import Literal
 import mujoco
 
 from lightcrew.paths import quadrotor_xml, scenes_dir
-from lightcrew.sim.airframe import Airframe
-from lightcrew.sim.photometry import (
+from lightcrew.photometry import (
     DEFAULT_FULL_SCALE_LUX,
     DEFAULT_INTENSITY_CD,
     diffuse_from_candela,
 )
+from lightcrew.sim.airframe import Airframe
 
 Variant = Literal["camera", "light"]
 
@@ -142,7 +142,7 @@ class Fleet:
         :func:`empty_scene`).
 
         ``full_scale_lux`` is the camera's exposure that maps candela to MuJoCo's light diffuse
-        (``lightcrew.sim.photometry``). Raises ValueError on duplicate names or a bad rate.
+        (``lightcrew.photometry``). Raises ValueError on duplicate names or a bad rate.
         """
         if not uavs:
             raise ValueError("a fleet needs at least one UAV")

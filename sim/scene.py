@@ -16,15 +16,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from lightcrew.controllers.obstacle_map import (
+from lightcrew.errors import InputError, SceneError
+from lightcrew.paths import scenes_dir
+from lightcrew.sim.scene_convention import (
     COLLISION_GROUP,
     CONVEX_GEOM_KINDS,
     OBSTACLE_BODY_PREFIXES,
     obstacle_collision_geoms,
     owning_obstacle_body,
 )
-from lightcrew.errors import InputError, SceneError
-from lightcrew.paths import scenes_dir
 
 INTERIOR_NUMERIC = "lightcrew_interior"
 FLOOR_GEOM = "floor"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lightcrew.paths import quadrotor_xml
-from lightcrew.sim.photometry import (
+from lightcrew.photometry import (
     DEFAULT_CUTOFF_DEG,
     DEFAULT_EXPONENT,
     DEFAULT_INTENSITY_CD,

@@ -8,15 +8,15 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from lightcrew.batch.results import flatten, results_frame, row, summarize
+from lightcrew.batch.runner import run_batch
+from lightcrew.batch.spec import BatchSpecError, load_batch_spec
+from lightcrew.batch.task import FAILED, FINISHED, run_task
 from lightcrew.cli import main
 from lightcrew.errors import MissionError
 from lightcrew.evaluation.metrics_json import read_metrics, without_wall_clock
+from lightcrew.mission.overrides import apply_overrides, load_mission_with_overrides
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.batch_results import flatten, results_frame, row, summarize
-from lightcrew.sim.batch_runner import run_batch
-from lightcrew.sim.batch_spec import BatchSpecError, load_batch_spec
-from lightcrew.sim.batch_task import FAILED, FINISHED, run_task
-from lightcrew.sim.mission_overrides import apply_overrides, load_mission_with_overrides
 
 CI_SHORT = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
 

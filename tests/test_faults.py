@@ -24,12 +24,12 @@ from lightcrew.controllers.plans import UAVState, hover_plan
 from lightcrew.controllers.reference import MissionReference
 from lightcrew.controllers.step import BRAKE_AFTER_FAILURES, advance_states
 from lightcrew.errors import MissionError
+from lightcrew.mission.fault_schema import FaultSpecError, parse_fault_spec
+from lightcrew.mission.loader import load_mission
+from lightcrew.mission.overrides import load_mission_with_faults
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.fault_schema import FaultSpecError, parse_fault_spec
-from lightcrew.sim.mission import load_mission
-from lightcrew.sim.mission_overrides import load_mission_with_faults
-from lightcrew.sim.run_config import RunConfig
-from lightcrew.sim.runner import run_mission
+from lightcrew.run.config import RunConfig
+from lightcrew.run.runner import run_mission
 from tests.mpc_worlds import make_mpc, segment, state
 
 CI_SHORT = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"

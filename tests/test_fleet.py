@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
+from lightcrew.photometry import diffuse_from_candela
 from lightcrew.sim.fc_params import FlightControllerParams
 from lightcrew.sim.fleet import ACTUATOR_NAMES, Fleet, UavSpec, empty_scene
 from lightcrew.sim.flight_controller import Mode
 from lightcrew.sim.loop import Rates, Simulation
-from lightcrew.sim.photometry import diffuse_from_candela
 from lightcrew.sim.scene import load_scene
 from lightcrew.sim.setpoints import GimbalSetpoint, TrajectorySetpoint
 

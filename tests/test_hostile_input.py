@@ -26,9 +26,9 @@ from hypothesis import HealthCheck, currently_in_test_context, event, given, set
 from hypothesis import strategies as st
 
 from lightcrew import cli
+from lightcrew.mission import loader as mission_module
+from lightcrew.mission.sections import FORMATION_KEYS, MISSION_KEYS
 from lightcrew.paths import scenes_dir
-from lightcrew.sim import mission as mission_module
-from lightcrew.sim.mission_sections import FORMATION_KEYS, MISSION_KEYS
 from lightcrew.sim.scene import load_scene
 
 BASE_FILE = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
@@ -481,7 +481,7 @@ def fault_specs(draw) -> str:
 @given(spec=fault_specs())
 def test_fault_specs_give_clear_errors(spec: str, cached_scene: None) -> None:
     from lightcrew.errors import MissionError
-    from lightcrew.sim.mission_overrides import load_mission_with_faults
+    from lightcrew.mission.overrides import load_mission_with_faults
 
     mission_path = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
     try:

@@ -11,10 +11,7 @@ import numpy as np
 import pytest
 
 import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco is imported elsewhere
-from lightcrew.evaluation.lighting_frames import frame_state_from_data
-from lightcrew.evaluation.photometric_model import unoccluded_illuminance_lux
-from lightcrew.paths import scenes_dir
-from lightcrew.sim.light_dimmer import (
+from lightcrew.controllers.light_dimmer import (
     LightDimmer,
     dimmed_intensities_cd,
     effective_gains,
@@ -22,7 +19,10 @@ from lightcrew.sim.light_dimmer import (
     ooi_surface_samples,
     weighted_median,
 )
-from lightcrew.sim.mission import load_mission_and_scene
+from lightcrew.evaluation.lighting_frames import frame_state_from_data
+from lightcrew.evaluation.photometric_model import unoccluded_illuminance_lux
+from lightcrew.mission.loader import load_mission_and_scene
+from lightcrew.paths import scenes_dir
 
 DATA = Path(__file__).parent / "data"
 MAX_CD = 2500.0

@@ -11,8 +11,8 @@ import pytest
 
 from lightcrew.controllers.params import MPCParams
 from lightcrew.errors import MissionError
+from lightcrew.mission.loader import FAULT_KINDS, load_mission, load_mission_and_scene
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.mission import FAULT_KINDS, load_mission, load_mission_and_scene
 
 DATA = Path(__file__).parent / "data"
 TINY_SCENE = DATA / "tiny_scene" / "scene.xml"
@@ -434,7 +434,7 @@ def test_validator_lux_uses_the_formation_geometry_with_its_height_offset() -> N
     square on; only the transit waypoints of the mosaic segment (the light swings off the wall)
     are flagged as brighter."""
     from lightcrew.evaluation.relief import grazing_angle_deg
-    from lightcrew.sim.mission_checks import planned_light_illuminance
+    from lightcrew.mission.checks import planned_light_illuminance
 
     mission, scene, _ = load_mission_and_scene(scenes_dir() / "mosaic_wall/missions/raking.toml")
     path = mission.path
@@ -478,7 +478,7 @@ def test_docs_show_every_field() -> None:
     """docs/missions.md's commented example uses every key the loader accepts, and no other."""
     import tomllib
 
-    from lightcrew.sim import mission_sections
+    from lightcrew.mission import sections as mission_sections
 
     docs = (Path(__file__).parents[1] / "docs" / "missions.md").read_text()
     example = docs.split("```toml\n", 1)[1].split("```", 1)[0]

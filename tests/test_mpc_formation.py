@@ -15,7 +15,7 @@ from lightcrew.controllers.formation import (
     role_angle_rad,
     role_light_distance_m,
 )
-from lightcrew.sim.photometry import illuminance_lux
+from lightcrew.photometry import illuminance_lux
 
 CAMERA = np.array([0.0, 0.0, 1.5])
 TARGET = np.array([4.0, 0.0, 2.0])  # the camera looks along +x; its right is −y

@@ -15,7 +15,7 @@ from lightcrew.controllers.plans import UAVState
 from lightcrew.controllers.reference import MissionReference
 from lightcrew.controllers.solvers import quiet_stdout
 from lightcrew.controllers.step import FormationMPC, advance_states
-from lightcrew.sim.mission_setup import hull_reach_m
+from lightcrew.run.assembly import hull_reach_m
 
 HEIGHT_LIMITS_M = (0.3, 6.0)
 REACH_M = 0.4

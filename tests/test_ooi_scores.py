@@ -32,9 +32,9 @@ from lightcrew.evaluation.ooi_scores import (
     quality_score,
 )
 from lightcrew.evaluation.photometric_model import Spotlight
+from lightcrew.mission.loader import load_mission_and_scene
+from lightcrew.mission.types import Segment
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.mission import load_mission_and_scene
-from lightcrew.sim.mission_types import Segment
 
 THREE_POINT_FIELDS = {
     "key_fill_ratio",

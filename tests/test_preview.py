@@ -15,9 +15,9 @@ import pytest
 from lightcrew import cli
 from lightcrew.evaluation.flyalong import FlyAlongRenderer, VideoSettings
 from lightcrew.evaluation.preflight import FIGURE_DPI, figure_size_in
+from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import scenes_dir
 from lightcrew.sim import render
-from lightcrew.sim.mission import load_mission_and_scene
 
 pytestmark = pytest.mark.render
 

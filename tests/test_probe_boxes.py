@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 
 from lightcrew.evaluation.geom_probes import DistanceProbe, _world_aabb
+from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import default_mission
 from lightcrew.sim.fleet import Fleet, UavSpec
-from lightcrew.sim.mission import load_mission_and_scene
 
 
 def test_shared_boxes_equal_per_uav_boxes_and_give_the_same_distances() -> None:

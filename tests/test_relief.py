@@ -14,8 +14,8 @@ from lightcrew.evaluation import relief
 from lightcrew.evaluation.lighting_frames import planned_frame_state, scoring_times
 from lightcrew.evaluation.ooi_scores import LightScorer
 from lightcrew.evaluation.preflight_geometry import planned_frame
+from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.mission import load_mission_and_scene
 
 RAKING_MISSION = "mosaic_wall/missions/raking.toml"
 

@@ -19,12 +19,12 @@ import rerun as rr
 from lightcrew.cli import main
 from lightcrew.evaluation.lighting_frames import scoring_times
 from lightcrew.evaluation.metrics_json import without_wall_clock
+from lightcrew.mission.loader import load_mission, load_mission_and_scene
 from lightcrew.paths import scenes_dir
+from lightcrew.run.config import RunConfig, VideoConfig
+from lightcrew.run.runner import MissionRun, run_mission
 from lightcrew.sim.abort import AbortLimits, RunAbortError, check_finite, check_fly_away
-from lightcrew.sim.mission import load_mission, load_mission_and_scene
 from lightcrew.sim.render import RenderBackendError
-from lightcrew.sim.run_config import RunConfig, VideoConfig
-from lightcrew.sim.runner import MissionRun, run_mission
 
 CI_SHORT = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
 RAKING = scenes_dir() / "mosaic_wall" / "missions" / "raking.toml"
@@ -135,7 +135,8 @@ def test_ci_short_scores_three_point_lighting_with_sheets_and_a_plot(flown):
         assert 0 <= entry["clipped_pct"] <= 100 and 0 < entry["uniformity_u0"] <= 1
         assert entry["drone_in_frame_px"] == 0  # the check above: no follower in view
         assert entry["key_fill_ratio_requested"] == 2.0
-        # The dimmer (sim/light_dimmer.py) holds the ratio it meters on the OoI's mesh faces;
+        # The dimmer (controllers/light_dimmer.py) holds the ratio it meters on the OoI's mesh
+        # faces;
         # the scored median over pixels differs by what the dimmer does not model (self-shadows,
         # per-vertex shading): 1 % measured, 10 % allowed (docs/lighting_scores.md).
         assert abs(entry["key_fill_ratio"] / 2.0 - 1.0) <= 0.10, entry["key_fill_ratio"]

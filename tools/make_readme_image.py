@@ -10,8 +10,8 @@ from pathlib import Path
 import imageio.v3 as iio
 
 from lightcrew.evaluation.flyalong import FlyAlongRenderer, VideoSettings
+from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.mission import load_mission_and_scene
 
 OUTPUT = Path(__file__).resolve().parent.parent / "docs" / "images" / "saint_nicholas.png"
 FRAME_TIME_S = 20.0  # mid-way through the tour's first segment (the statue of Christ)

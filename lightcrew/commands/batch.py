@@ -49,9 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lightcrew.batch.runner import run_batch
+    from lightcrew.batch.spec import load_batch_spec
     from lightcrew.errors import InputError
-    from lightcrew.sim.batch_runner import run_batch
-    from lightcrew.sim.batch_spec import load_batch_spec
 
     spec = load_batch_spec(args.spec)
     if args.list:

@@ -120,7 +120,7 @@ def format_table(rows: list[list[str]]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from lightcrew.paths import default_mission
-    from lightcrew.sim.run_config import RunConfig
+    from lightcrew.run.config import RunConfig
 
     if not 1 <= args.seeds <= MAX_SEEDS:
         raise InputError(
@@ -141,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         )
     missions = list(args.missions) or [default_mission()]
     if args.fault:  # a bad --fault or a fault a mission refuses stops the check before flying
-        from lightcrew.sim.mission_overrides import load_mission_with_faults
+        from lightcrew.mission.overrides import load_mission_with_faults
 
         for mission in missions:
             load_mission_with_faults(mission, args.fault)
@@ -198,6 +198,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _fly(mission: Path, config, faults: list[str]) -> dict:
     """One run of the check (module level: worker processes import it)."""
-    from lightcrew.sim.runner import run_mission
+    from lightcrew.run.runner import run_mission
 
     return run_mission(mission, config, faults).metrics

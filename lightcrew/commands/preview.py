@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from lightcrew.controllers.obstacle_map import ObstacleMap
     from lightcrew.evaluation.flyalong import VideoSettings, write_flyalong
     from lightcrew.evaluation.preflight import write_views
-    from lightcrew.sim.mission import load_mission_and_scene
+    from lightcrew.mission.loader import load_mission_and_scene
 
     try:
         settings = VideoSettings(

@@ -86,7 +86,7 @@ def video_arguments_error(error: ValueError) -> InputError:
 
 
 def video_config(args: argparse.Namespace):
-    from lightcrew.sim.run_config import VideoConfig
+    from lightcrew.run.config import VideoConfig
 
     if getattr(args, "no_video", True):
         return None
@@ -104,8 +104,8 @@ def video_config(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from lightcrew.paths import default_mission
-    from lightcrew.sim.run_config import RunConfig
-    from lightcrew.sim.runner import run_mission
+    from lightcrew.run.config import RunConfig
+    from lightcrew.run.runner import run_mission
 
     mission = args.mission if args.mission is not None else default_mission()
     try:

@@ -34,7 +34,7 @@ def summary(mission_path: str) -> tuple[dict[str, Any], LightcrewError | None]:
 
     ``oois`` and ``obstacles`` are 0 when the mission or its scene could not be loaded.
     """
-    from lightcrew.sim.mission import load_mission_and_scene
+    from lightcrew.mission.loader import load_mission_and_scene
 
     try:
         mission, scene, _ = load_mission_and_scene(mission_path)

@@ -12,7 +12,7 @@ while flying, the 10 Hz sample records the camera and lights at each segment's s
 (no rendering in the loop); the end of the run renders and scores them. Scoring needs offscreen
 GL: a run with scoring on fails before flying when there is none.
 
-Faults (:mod:`lightcrew.sim.fault_injector`, docs/faults.md) are injected at the outer rate;
+Faults (:mod:`lightcrew.run.faults`, docs/faults.md) are injected at the outer rate;
 the crew's detections and reactions, the flight controllers' mode changes and the injections
 form the run's event timeline (``events`` in metrics.json). A UAV that lands because of a fault
 touches down without a collision being counted (a ``touchdown`` event); MRS's emergency
@@ -35,6 +35,7 @@ import numpy as np
 from tqdm import tqdm
 
 from lightcrew.controllers.formation import role_angle_rad
+from lightcrew.controllers.light_dimmer import LightDimmer
 from lightcrew.controllers.plans import StepResult, UAVState
 from lightcrew.controllers.setpoint_link import SetpointLink
 from lightcrew.controllers.view_pyramid import half_angles_rad
@@ -51,18 +52,17 @@ from lightcrew.evaluation.lighting_frames import frame_state_from_data
 from lightcrew.evaluation.lighting_run import LightingSampler
 from lightcrew.evaluation.metrics_json import write_metrics
 from lightcrew.evaluation.trajectory_log import TrajectoryLog, cost_columns, plan_columns
+from lightcrew.mission.loader import Mission, load_mission_and_scene
+from lightcrew.photometry import candela_from_diffuse
+from lightcrew.run.assembly import build_mpc, crew_names, fleet_specs, mpc_obstacle_map
+from lightcrew.run.config import RunConfig
+from lightcrew.run.faults import FaultInjector, RunEvent
 from lightcrew.sim.abort import RunAbortError, check_finite, check_fly_away
 from lightcrew.sim.attitude import yaw_of
-from lightcrew.sim.fault_injector import FaultInjector, RunEvent
 from lightcrew.sim.fleet import Fleet
 from lightcrew.sim.flight_controller import Mode
-from lightcrew.sim.light_dimmer import LightDimmer
 from lightcrew.sim.loop import Simulation
-from lightcrew.sim.mission import Mission, load_mission_and_scene
-from lightcrew.sim.mission_setup import build_mpc, crew_names, fleet_specs, mpc_obstacle_map
-from lightcrew.sim.photometry import candela_from_diffuse
 from lightcrew.sim.render import RenderBackendError, check_gl_backend
-from lightcrew.sim.run_config import RunConfig
 from lightcrew.sim.scene import SceneInfo
 from lightcrew.sim.setpoints import GimbalSetpoint, TrajectorySetpoint
 
@@ -610,7 +610,7 @@ class MissionRun:
             )
 
     def _finish(self, status: str, reason: str, wall_s: float, started_utc: str) -> RunResult:
-        from lightcrew.evaluation.run_summary import finish_outputs
+        from lightcrew.run.outputs import finish_outputs
 
         return finish_outputs(self, status, reason, wall_s, started_utc)
 
@@ -621,7 +621,7 @@ def run_mission(
     """Load ``mission_path`` (MissionError if malformed), add the ``--fault`` texts ``faults``
     (docs/faults.md), fly it and write the outputs."""
     if faults:
-        from lightcrew.sim.mission_overrides import load_mission_with_faults
+        from lightcrew.mission.overrides import load_mission_with_faults
 
         mission, scene, scene_model = load_mission_with_faults(mission_path, faults)
     else:

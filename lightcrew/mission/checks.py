@@ -26,9 +26,9 @@ from lightcrew.controllers.formation import (
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.params import MPCParams
 from lightcrew.errors import MissionError
-from lightcrew.sim.mission_schema import TableReader, suggestion
-from lightcrew.sim.mission_types import ExpertPath, Formation, Segment
-from lightcrew.sim.photometry import illuminance_lux
+from lightcrew.mission.schema import TableReader, suggestion
+from lightcrew.mission.types import ExpertPath, Formation, Segment
+from lightcrew.photometry import illuminance_lux
 from lightcrew.sim.scene import ObjectOfInterest, SceneInfo
 
 MAX_DRAWN_LIGHTS = 8

@@ -1,7 +1,7 @@
 """Reading each section of a mission TOML file into typed objects, with per-field errors.
 
 Scene-independent checks only (types, ranges, ordering, coverage); the checks against the
-scene are in :mod:`lightcrew.sim.mission_checks`.
+scene are in :mod:`lightcrew.mission.checks`.
 """
 
 from __future__ import annotations
@@ -15,15 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from lightcrew import photometry
 from lightcrew.controllers.formation import FormationGeometry, role_angle_rad
 from lightcrew.controllers.params import MPCParams
 from lightcrew.errors import MissionError
-from lightcrew.paths import scenes_dir
-from lightcrew.sim import photometry
-from lightcrew.sim.fault_schema import FAULT_KINDS as FAULT_KIND_TABLE
-from lightcrew.sim.fault_schema import check_fault_params, check_fault_uav
-from lightcrew.sim.mission_schema import TableReader, suggestion
-from lightcrew.sim.mission_types import (
+from lightcrew.mission.fault_schema import FAULT_KINDS as FAULT_KIND_TABLE
+from lightcrew.mission.fault_schema import check_fault_params, check_fault_uav
+from lightcrew.mission.schema import TableReader, suggestion
+from lightcrew.mission.types import (
     DEFAULT_KEY_FILL_RATIO,
     DEFAULT_LIGHT_DISTANCE_MAX_M,
     DEFAULT_LIGHT_DISTANCE_MIN_M,
@@ -38,6 +37,7 @@ from lightcrew.sim.mission_types import (
     Formation,
     Segment,
 )
+from lightcrew.paths import scenes_dir
 
 TOP_LEVEL_KEYS = ("mission", "path", "segment", "formation", "limits", "mpc", "fault")
 MISSION_KEYS = ("name", "scene", "seed", "hold_s")

@@ -19,9 +19,9 @@ from typing import Any
 import mujoco
 
 from lightcrew.errors import MissionError
-from lightcrew.sim.fault_schema import FaultSpecError, parse_fault_spec
-from lightcrew.sim.mission import Mission, load_mission_table
-from lightcrew.sim.mission_schema import read_toml
+from lightcrew.mission.fault_schema import FaultSpecError, parse_fault_spec
+from lightcrew.mission.loader import Mission, load_mission_table
+from lightcrew.mission.schema import read_toml
 from lightcrew.sim.scene import SceneInfo
 
 APPEND_FAULTS_KEY = "fault+"

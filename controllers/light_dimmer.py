@@ -6,7 +6,7 @@ obstacles and the camera's view then move the lights, so at a fixed intensity th
 the OoI, and with it the key:fill ratio, drifts. As a film crew's dimmer board does,
 :class:`LightDimmer` sets each spotlight's on-axis intensity during the flight from the light's
 measured pose (``data.light_xpos``, ``data.light_xdir``) and the renderer's photometry
-(:mod:`lightcrew.sim.photometry`), whose gain of a light at a surface point is
+(:mod:`lightcrew.photometry`), whose gain of a light at a surface point is
 
     g = cos^n(φ) · max(cos θ, 0) / d²   (lux per candela; φ off the spot axis, θ the incidence)
 
@@ -37,14 +37,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import mujoco
 import numpy as np
 
 from lightcrew.controllers.formation import role_illuminance_lux
-from lightcrew.sim.mission import Mission
-from lightcrew.sim.photometry import (
+from lightcrew.photometry import (
     DEFAULT_FULL_SCALE_LUX,
     candela_from_diffuse,
 )
@@ -239,6 +238,28 @@ def _reference_index(roles: Sequence[str | None]) -> int:
     return next((j for j, role in enumerate(roles) if role is not None), 0)
 
 
+class DimmedSegment(Protocol):
+    """What the dimmer reads of a mission segment (a ``lightcrew.mission.types.Segment``)."""
+
+    ooi: str
+    target_lux: float
+    key_fill_ratio: float
+
+
+class DimmedMission(Protocol):
+    """What the dimmer reads of a mission (a ``lightcrew.mission.loader.Mission``): the fleet's
+    full intensity (cd), whether dimming is on, and the segment active at a time."""
+
+    @property
+    def formation(self): ...  # .intensity_cd (cd), .dimming (bool)
+
+    @property
+    def segments(self) -> Sequence[DimmedSegment]: ...
+
+    @property
+    def path(self): ...  # .segment_index_at(t_s) -> int, .segments
+
+
 class LightDimmer:
     """Sets the spotlights of ``light_ids`` (with their formation ``roles``) in ``model`` from
     their poses in ``data`` every :meth:`update` (module doc), for the camera ``camera_id``.
@@ -248,7 +269,7 @@ class LightDimmer:
     def __init__(
         self,
         model: mujoco.MjModel,
-        mission: Mission,
+        mission: DimmedMission,
         scene: SceneInfo,
         roles: Sequence[str],
         light_ids: Sequence[int],

@@ -18,9 +18,9 @@ from typing import Any
 
 import mujoco
 
-from lightcrew.sim.mission_checks import check_against_scene
-from lightcrew.sim.mission_schema import TableReader, read_toml
-from lightcrew.sim.mission_sections import (
+from lightcrew.mission.checks import check_against_scene
+from lightcrew.mission.schema import TableReader, read_toml
+from lightcrew.mission.sections import (
     MISSION_KEYS,
     TOP_LEVEL_KEYS,
     read_faults,
@@ -30,10 +30,11 @@ from lightcrew.sim.mission_sections import (
     read_waypoints,
     resolve_scene,
 )
-from lightcrew.sim.mission_types import (
+from lightcrew.mission.types import (
     FAULT_KINDS,
     LEADER,
     LIMIT_FIELDS,
+    MAX_SEED,
     ROLES,
     TECHNIQUES,
     ExpertPath,
@@ -42,7 +43,6 @@ from lightcrew.sim.mission_types import (
     Mission,
     Segment,
 )
-from lightcrew.sim.run_config import MAX_SEED
 from lightcrew.sim.scene import SceneInfo, load_scene
 
 __all__ = [
@@ -82,7 +82,7 @@ def load_mission_table(
     """Like :func:`load_mission_and_scene` for an already-parsed TOML ``table``.
 
     ``file`` is the mission file the table came from: errors name it and relative scene paths
-    resolve against its folder (:mod:`lightcrew.sim.mission_overrides` edits the table first).
+    resolve against its folder (:mod:`lightcrew.mission.overrides` edits the table first).
     """
     file = Path(file)
     root = TableReader(table, file, "")

@@ -1,4 +1,4 @@
-"""The task function of a batch: fly one :class:`~lightcrew.sim.batch_spec.RunTask` headless.
+"""The task function of a batch: fly one :class:`~lightcrew.batch.spec.RunTask` headless.
 
 Both backends (the local process pool and Ray) call :func:`run_task` in a worker process. It
 writes the run's outputs into a temporary folder next to the final one and moves it into
@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from lightcrew.sim.batch_spec import RunTask
-    from lightcrew.sim.run_config import RunConfig
+    from lightcrew.batch.spec import RunTask
+    from lightcrew.run.config import RunConfig
 
 METRICS_FILE = "metrics.json"
 FAILURE_FILE = "failure.json"
@@ -59,7 +59,7 @@ def complete_metrics(folder: Path) -> dict[str, Any] | None:
 
 
 def _run_config(task: RunTask, out_dir: Path) -> RunConfig:
-    from lightcrew.sim.run_config import RunConfig
+    from lightcrew.run.config import RunConfig
 
     settings = task.settings
     return RunConfig(
@@ -77,8 +77,8 @@ def _run_config(task: RunTask, out_dir: Path) -> RunConfig:
 
 def fly(task: RunTask, out_dir: Path) -> dict[str, Any]:
     """Fly ``task`` with its overrides, outputs in ``out_dir``; returns the metrics.json content."""
-    from lightcrew.sim.mission_overrides import load_mission_with_overrides
-    from lightcrew.sim.runner import MissionRun
+    from lightcrew.mission.overrides import load_mission_with_overrides
+    from lightcrew.run.runner import MissionRun
 
     mission, scene, model = load_mission_with_overrides(task.mission_path, task.overrides)
     return MissionRun(mission, scene, model, _run_config(task, out_dir)).run().metrics

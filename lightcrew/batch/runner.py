@@ -1,6 +1,6 @@
 """Run a batch: skip finished runs, fly the rest on a backend, write the table and summary.
 
-Backends run the same task function (:func:`lightcrew.sim.batch_task.run_task`) in worker
+Backends run the same task function (:func:`lightcrew.batch.task.run_task`) in worker
 processes:
 
 - ``local`` (default): a ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn`` start
@@ -29,8 +29,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from lightcrew.errors import InputError
-from lightcrew.sim.batch_results import (
+from lightcrew.batch.results import (
     results_frame,
     row,
     summarize,
@@ -38,8 +37,8 @@ from lightcrew.sim.batch_results import (
     write_results,
     write_summary,
 )
-from lightcrew.sim.batch_spec import BatchSpec, RunTask
-from lightcrew.sim.batch_task import (
+from lightcrew.batch.spec import BatchSpec, RunTask
+from lightcrew.batch.task import (
     FAILED,
     FINISHED,
     TaskOutcome,
@@ -47,6 +46,7 @@ from lightcrew.sim.batch_task import (
     run_folder,
     run_task,
 )
+from lightcrew.errors import InputError
 
 BACKENDS = ("local", "ray")
 RUNS_FOLDER = "runs"

@@ -14,15 +14,18 @@ from typing import Any
 
 import numpy as np
 
+from lightcrew import photometry
 from lightcrew.controllers.formation import ROLES as ROLES  # re-exported vocabulary
 from lightcrew.controllers.formation import TECHNIQUES as TECHNIQUES
 from lightcrew.controllers.formation import FormationGeometry
 from lightcrew.controllers.params import MPCParams
-from lightcrew.sim import photometry
-from lightcrew.sim.fault_schema import FAULT_KINDS as FAULT_KIND_TABLE
+from lightcrew.mission.fault_schema import FAULT_KINDS as FAULT_KIND_TABLE
+
+MAX_SEED = 2**63 - 1
+"""The largest seed a mission or run may give (numpy seeds are unsigned 64-bit; kept signed)."""
 
 FAULT_KINDS = tuple(FAULT_KIND_TABLE)
-"""Kinds of ``[[fault]]`` (lightcrew.sim.fault_schema has their parameters)."""
+"""Kinds of ``[[fault]]`` (lightcrew.mission.fault_schema has their parameters)."""
 LEADER = "leader"
 """Name of the camera UAV in ``[[fault]] uav``; followers are named by their role."""
 
@@ -139,7 +142,7 @@ class Formation:
     fov_horizontal_deg: camera horizontal field of view, deg; aspect_ratio: width / height.
     geometry: role angles and heights (lightcrew.controllers.formation.FormationGeometry).
     dimming: set each light's intensity in flight for its planned lux, intensity_cd its maximum
-        (lightcrew.sim.light_dimmer).
+        (lightcrew.controllers.light_dimmer).
     """
 
     followers: tuple[str, ...]
@@ -164,7 +167,8 @@ class Fault:
 
     uav: ``"leader"``, a follower role, or None for the whole fleet / the world.
     params: the kind's parameters, checked and with defaults filled (numbers in the units of
-    their names, strings, or (x, y, z) tuples), see :data:`lightcrew.sim.fault_schema.FAULT_KINDS`.
+    their names, strings, or (x, y, z) tuples), see
+    :data:`lightcrew.mission.fault_schema.FAULT_KINDS`.
     """
 
     kind: str

@@ -6,37 +6,11 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lightcrew.evaluation.video import VideoConfig
+from lightcrew.mission.types import MAX_SEED
 from lightcrew.sim.abort import AbortLimits
 
-MAX_SEED = 2**63 - 1
 """Largest seed accepted (numpy's generators take any int; a bound keeps files sane)."""
-
-
-@dataclass(frozen=True)
-class VideoConfig:
-    """Videos of a run: ``width`` x ``height`` pixels (even), ``fps`` frames per simulated second.
-
-    ``overview``: also render ``overview.mp4`` from a third-person camera following the
-    formation (rendered without shadows: half the cost). ``max_frames``: stop recording after
-    this many frames (None: the whole run). ``shadow_size``: shadow-map resolution, px.
-    """
-
-    width: int = 640
-    height: int = 480
-    fps: float = 10.0
-    overview: bool = True
-    max_frames: int | None = None
-    shadow_size: int = 1024
-
-    def __post_init__(self) -> None:
-        if self.width <= 0 or self.height <= 0 or self.width % 2 or self.height % 2:
-            raise ValueError(
-                f"video size must be positive and even, got {self.width}x{self.height}"
-            )
-        if not (math.isfinite(self.fps) and self.fps > 0):
-            raise ValueError(f"video fps must be > 0, got {self.fps}")
-        if self.max_frames is not None and self.max_frames < 1:
-            raise ValueError(f"max_frames must be >= 1, got {self.max_frames}")
 
 
 @dataclass(frozen=True)

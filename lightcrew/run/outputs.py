@@ -26,7 +26,7 @@ from lightcrew.evaluation.plots import plot_costs, plot_trajectories
 from lightcrew.evaluation.preflight_geometry import outline
 
 if TYPE_CHECKING:
-    from lightcrew.sim.runner import MissionRun, RunResult
+    from lightcrew.run.runner import MissionRun, RunResult
 
 PHYSICS_CALIBRATION_STEPS = 500
 
@@ -128,7 +128,7 @@ def _scoring_summary(run: MissionRun, lit: RunLighting | None) -> dict[str, Any]
 def finish_outputs(
     run: MissionRun, status: str, reason: str, wall_s: float, started_utc: str
 ) -> RunResult:
-    from lightcrew.sim.runner import RunResult
+    from lightcrew.run.runner import RunResult
 
     config, sim, timing = run.config, run.sim, run.timing
     writing_started = time.perf_counter()
@@ -159,7 +159,7 @@ def finish_outputs(
         timing["lighting_s"] = lit.wall_s
         outputs += list(lit.outputs)
     physics_s = physics_step_s(run.model, sim.data) * sim.tick
-    from lightcrew.sim.runner import TASK_TIMING_KEYS
+    from lightcrew.run.runner import TASK_TIMING_KEYS
 
     in_tasks = sum(timing.get(k, 0.0) for k in (*TASK_TIMING_KEYS, "rendering_s", "encoding_s"))
     timing["physics_s"] = physics_s

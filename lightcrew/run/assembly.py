@@ -20,9 +20,9 @@ from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.reference import LightingSegment, MissionReference
 from lightcrew.controllers.step import FormationMPC
 from lightcrew.evaluation.preflight_geometry import planned_frame
+from lightcrew.mission.loader import LEADER, Mission
 from lightcrew.paths import quadrotor_xml
 from lightcrew.sim.fleet import UavSpec
-from lightcrew.sim.mission import LEADER, Mission
 from lightcrew.sim.scene import SceneInfo
 
 

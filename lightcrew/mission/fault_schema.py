@@ -3,7 +3,7 @@
 A mission's ``[[fault]]`` block or ``lightcrew run --fault SPEC`` names a ``kind``, a time
 ``t_s``, an optional ``uav`` (``"leader"`` or a follower role) and ``params``. This module
 checks the parameters of each kind against :data:`FAULT_PARAMS` and fills the defaults, so the
-injector (:mod:`lightcrew.sim.fault_injector`) reads typed values only.
+injector (:mod:`lightcrew.run.faults`) reads typed values only.
 
 ``--fault`` syntax: ``KIND[:UAV]@T_S[,NAME=VALUE]...``; a vector is written ``a;b;c``.
 Examples: ``follower_stop:fill@40``, ``gust:leader@30,force_n=0;4;0,duration_s=2``,
@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from lightcrew.sim.mission_schema import TableReader, suggestion
+from lightcrew.mission.schema import TableReader, suggestion
 
 
 @dataclass(frozen=True)

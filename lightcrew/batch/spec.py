@@ -17,10 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from lightcrew.errors import InputError, MissionError
+from lightcrew.mission.overrides import APPEND_FAULTS_KEY
+from lightcrew.mission.schema import TableReader, read_toml
 from lightcrew.paths import scenes_dir
-from lightcrew.sim.mission_overrides import APPEND_FAULTS_KEY
-from lightcrew.sim.mission_schema import TableReader, read_toml
-from lightcrew.sim.run_config import VideoConfig
+from lightcrew.run.config import VideoConfig
 
 TOP_LEVEL_KEYS = ("batch", "grid", "faults", "parameters", "run")
 BATCH_KEYS = ("name", "duration_s", "timeout_s", "video", "scoring", "plots", "trajectory_format")
@@ -65,7 +65,7 @@ class RunTask:
     """One run of a batch: a mission file, a seed and the overrides applied to the mission.
 
     ``overrides_json`` is a JSON object of dotted mission overrides
-    (:mod:`lightcrew.sim.mission_overrides`), the fault set's ``fault`` list included; kept as
+    (:mod:`lightcrew.mission.overrides`), the fault set's ``fault`` list included; kept as
     JSON text so the task is hashable and its table column is one string.
     """
 

@@ -38,10 +38,10 @@ from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.plans import UAVState
 from lightcrew.controllers.reference import MissionReference
 from lightcrew.controllers.step import FormationMPC
+from lightcrew.mission.types import Fault
 from lightcrew.sim.estimator import EstimatorNoise
 from lightcrew.sim.fleet import UavHandle
 from lightcrew.sim.flight_controller import FlightController, Mode
-from lightcrew.sim.mission_types import Fault
 
 MOTORS = 4
 """Rotor actuators come first in each UAV's actuator block (motor1..4)."""
