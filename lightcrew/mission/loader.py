@@ -19,6 +19,7 @@ from typing import Any
 import mujoco
 
 from lightcrew.mission.checks import check_against_scene
+from lightcrew.mission.limits import MAX_MISSION_DURATION_S
 from lightcrew.mission.schema import TableReader, read_toml
 from lightcrew.mission.sections import (
     MISSION_KEYS,
@@ -101,6 +102,14 @@ def load_mission_table(
     hold_s = header.number("hold_s", default=0.0, minimum=0.0, unit="s")
 
     times_s, positions_m = read_waypoints(root)
+    if float(times_s[-1]) + hold_s > MAX_MISSION_DURATION_S:
+        raise header.error(
+            "hold_s",
+            f"the path ends at {float(times_s[-1]):g} s and the hold adds {hold_s:g} s: "
+            f"{float(times_s[-1]) + hold_s:g} s in all, above the {MAX_MISSION_DURATION_S:g} s "
+            "a mission may last",
+            "shorten the hold or split the mission (docs/missions.md, Limits)",
+        )
     formation = read_formation(root)
     segments = read_segments(root, times_s, formation)
     mpc = read_mpc_params(root)

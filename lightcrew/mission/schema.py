@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
+import stat
 import tomllib
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -19,12 +20,53 @@ from typing import Any
 import numpy as np
 
 from lightcrew.errors import MissionError
+from lightcrew.mission.limits import (
+    MAX_FAULTS,
+    MAX_FILE_BYTES,
+    MAX_SEGMENTS,
+    MAX_STRING_CHARS,
+    MAX_WAYPOINTS,
+    field_range,
+)
+
+_MAX_BLOCKS = {"path": MAX_WAYPOINTS, "segment": MAX_SEGMENTS, "fault": MAX_FAULTS}
+_BOM = "\ufeff"
 
 _TOML_POSITION = re.compile(r"\(at line (\d+), column (\d+)\)")
 
 
 def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file; a syntax error names the file, line and column."""
+    """Parse a TOML file; a syntax error names the file, line and column.
+
+    Only regular files up to :data:`~lightcrew.mission.limits.MAX_FILE_BYTES` are read: a FIFO
+    or a device (``/dev/zero``) is refused before reading, so nothing blocks or fills memory.
+    """
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise MissionError(
+            path, None, "file not found", "give the path of an existing mission .toml file"
+        ) from None
+    except (OSError, ValueError) as error:  # ValueError: a NUL in the path
+        raise MissionError(
+            path, None, f"cannot read the file ({error})", "give a readable UTF-8 .toml file"
+        ) from None
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+        raise MissionError(
+            path,
+            None,
+            f"is {kind} (a FIFO, device or socket is never read)",
+            "give the path of a mission .toml file",
+        )
+    if info.st_size > MAX_FILE_BYTES:
+        raise MissionError(
+            path,
+            None,
+            f"is {info.st_size / 1e6:.1f} MB, above the {MAX_FILE_BYTES / 1e6:.1f} MB a mission "
+            "file may have",
+            "a mission needs a few kB: split it, or thin the waypoints (docs/missions.md, Limits)",
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -35,6 +77,13 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise MissionError(
             path, None, f"cannot read the file ({error})", "give a readable UTF-8 .toml file"
         ) from None
+    if text.startswith(_BOM):
+        raise MissionError(
+            path,
+            "line 1, column 1",
+            "the file starts with a UTF-8 byte-order mark (BOM), which TOML does not allow",
+            "save the file as UTF-8 without BOM (most editors: 'UTF-8' rather than 'UTF-8 BOM')",
+        )
     try:
         return tomllib.loads(text)
     except RecursionError:
@@ -128,6 +177,12 @@ class TableReader:
             raise self.error(
                 key, f"expected a string, got {_type_name(value)}", 'put it in quotes: "..."'
             )
+        if len(value) > MAX_STRING_CHARS:
+            raise self.error(
+                key,
+                f"is {len(value)} characters long, above the {MAX_STRING_CHARS} allowed",
+                f"shorten it to at most {MAX_STRING_CHARS} characters",
+            )
         if choices and value not in choices:
             raise self.error(
                 key,
@@ -207,6 +262,16 @@ class TableReader:
             raise self.error(
                 key, f"must be < {below}{suffix}, got {value}", f"use a value below {below}"
             )
+        allowed = field_range(key)
+        if allowed is not None and not allowed.minimum <= value <= allowed.maximum:
+            shown = f"{value:.6g}"
+            raise self.error(
+                key,
+                f"{shown}{suffix} is outside its physical range "
+                f"[{allowed.minimum:g}, {allowed.maximum:g}]{suffix} ({allowed.why})",
+                f"use a value in [{allowed.minimum:g}, {allowed.maximum:g}] "
+                "(docs/missions.md, Limits)",
+            )
         return float(value)
 
     def vector3(self, key: str) -> np.ndarray:
@@ -275,5 +340,12 @@ class TableReader:
             )
         if required and not value:
             raise self.error(key, "is empty", f"add at least one [[{key}]] block")
+        cap = _MAX_BLOCKS.get(key)
+        if cap is not None and len(value) > cap:
+            raise self.error(
+                key,
+                f"has {len(value)} [[{key}]] blocks, above the {cap} allowed",
+                f"give at most {cap} (docs/missions.md, Limits)",
+            )
         prefix = f"{self.location}." if self.location else ""
         return [TableReader(item, self.file, f"{prefix}{key}[{i}]") for i, item in enumerate(value)]

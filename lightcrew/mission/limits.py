@@ -1,0 +1,75 @@
+"""Documented physical ranges and size caps of mission files (docs/missions.md, "Limits").
+
+Every numeric field of a mission has a range a real crew could fly: a value outside it is a
+typo or a hostile file, refused with one clear error naming the field, its range and the
+reason, before anything is flown or drawn. The caps on sizes keep a malformed file from
+exhausting memory or time (a 50 MB name drawn as a plot title, 100 000 waypoints, a mission
+that would fly for 1e300 s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class FieldRange:
+    """Inclusive range of one numeric field, in the unit of its name, and why."""
+
+    minimum: float
+    maximum: float
+    why: str
+
+
+MAX_MISSION_DURATION_S = 3600.0
+"""Longest mission, path end plus hold, s: three times an x500's flight time on one battery."""
+
+PHYSICAL_RANGES: dict[str, FieldRange] = {
+    "t_s": FieldRange(0.0, MAX_MISSION_DURATION_S, "a mission is at most 1 h of flight"),
+    "t_start_s": FieldRange(0.0, MAX_MISSION_DURATION_S, "a mission is at most 1 h of flight"),
+    "t_end_s": FieldRange(0.0, MAX_MISSION_DURATION_S, "a mission is at most 1 h of flight"),
+    "hold_s": FieldRange(0.0, MAX_MISSION_DURATION_S, "a mission is at most 1 h of flight"),
+    "target_lux": FieldRange(
+        0.0, 10_000.0, "conservation lighting asks 50-200 lux; 10 klux is studio daylight"
+    ),
+    "intensity_cd": FieldRange(
+        0.0, 200_000.0, "a drone-borne LED spot gives at most ~1e5 cd on axis"
+    ),
+    "key_fill_ratio": FieldRange(1.0, 64.0, "1:1 flat to 64:1 (six stops) low key"),
+    "dose_limit_lux_h": FieldRange(0.0, 1e7, "museum annual limits are 1.5e4-6e5 lux·h"),
+    "light_distance_min_m": FieldRange(0.0, 50.0, "inside a church: at most 50 m"),
+    "light_distance_max_m": FieldRange(0.0, 50.0, "inside a church: at most 50 m"),
+    "light_height_offset_m": FieldRange(-20.0, 20.0, "within a vault's height"),
+    "exponent": FieldRange(0.0, 128.0, "MuJoCo's spot exponent range"),
+    "aspect_ratio": FieldRange(0.2, 5.0, "camera sensors are 1:5 to 5:1"),
+}
+"""Field name -> its range (fields of the same name share it wherever they appear)."""
+
+MAX_FILE_BYTES = 4 * 1024 * 1024
+"""Largest mission file read, bytes (the 250 s tour is 6 kB; 10 000 waypoints are ~0.6 MB)."""
+MAX_STRING_CHARS = 200
+"""Longest string field (names, ids, scene references), characters."""
+MAX_WAYPOINTS = 10_000
+"""Most ``[[path]]`` waypoints (one every 0.36 s over the longest mission)."""
+MAX_SEGMENTS = 1_000
+"""Most ``[[segment]]`` blocks."""
+MAX_FAULTS = 1_000
+"""Most ``[[fault]]`` blocks."""
+
+
+def field_range(key: str) -> FieldRange | None:
+    """The documented range of a numeric field named ``key``, if it has one."""
+    return PHYSICAL_RANGES.get(key)
+
+
+__all__ = [
+    "MAX_FAULTS",
+    "MAX_FILE_BYTES",
+    "MAX_MISSION_DURATION_S",
+    "MAX_SEGMENTS",
+    "MAX_STRING_CHARS",
+    "MAX_WAYPOINTS",
+    "PHYSICAL_RANGES",
+    "FieldRange",
+    "field_range",
+]
