@@ -100,6 +100,39 @@ def _local_outcomes(
             pool.shutdown(wait=True)
 
 
+RAY_CONNECT_TIMEOUT_S = 3.0
+"""How long ``--address`` may take to accept a TCP connection before the batch refuses it, s
+(Ray itself retries for minutes)."""
+
+
+def _check_reachable(address: str) -> None:
+    """Refuse an ``--address`` (``host:port`` or ``ray://host:port``) that accepts no TCP
+    connection within :data:`RAY_CONNECT_TIMEOUT_S`; ``auto`` and other forms are left to Ray."""
+    import socket
+
+    bare = address.removeprefix("ray://")
+    host, sep, port_text = bare.rpartition(":")
+    if not sep or not port_text.isdigit():
+        if address != "auto" and ":" not in address:
+            raise InputError(
+                None,
+                "--address",
+                f"{address!r} is not a Ray address",
+                "give HOST:PORT as `ray start --head` prints it, or 'auto'",
+            )
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port_text)), RAY_CONNECT_TIMEOUT_S).close()
+    except (OSError, ValueError) as error:
+        raise InputError(
+            None,
+            "--address",
+            f"no Ray cluster answers at {address!r} ({error})",
+            "start one with `ray start --head` and pass the address it prints, or drop "
+            "--address to start Ray on this machine",
+        ) from None
+
+
 def _ray_outcomes(
     tasks: Sequence[RunTask], runs_dir: Path, workers: int, address: str | None
 ) -> Iterator[TaskOutcome]:
@@ -115,7 +148,20 @@ def _ray_outcomes(
     started_here = not ray.is_initialized()
     if started_here:
         if address:
-            ray.init(address=address, log_to_driver=False)
+            _check_reachable(address)
+            try:
+                ray.init(address=address, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError, TimeoutError) as error:
+                first_line = str(error).strip().splitlines()[0][:200] if str(error) else ""
+                raise InputError(
+                    None,
+                    "--address",
+                    f"cannot connect to the Ray cluster at {address!r} "
+                    f"({type(error).__name__}: {first_line})",
+                    "start one with `ray start --head` and pass the address it prints, give "
+                    "its token (RAY_AUTH_TOKEN) if it asks for one, or drop --address to start "
+                    "Ray on this machine",
+                ) from None
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(num_cpus=1, max_retries=0)(run_task)

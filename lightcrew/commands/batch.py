@@ -62,6 +62,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(None, "--out", "missing", "give the output folder: --out DIR")
     if args.address and args.backend != "ray":
         raise InputError(None, "--address", "only the ray backend takes it", "add --backend ray")
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        raise InputError(
+            None,
+            "--workers",
+            f"must be in 1..64, got {args.workers}",
+            f"use --workers {os.cpu_count() or 1} here, or leave it out for the CPU count",
+        )
     workers = args.workers or os.cpu_count() or 1
     result = run_batch(
         spec,

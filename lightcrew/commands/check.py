@@ -13,11 +13,16 @@ segments), still without gating on it.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from lightcrew.commands import input_path
 from lightcrew.commands.run import add_fault_argument
 from lightcrew.errors import InputError
+
+if TYPE_CHECKING:
+    from lightcrew.run.results import RunMetrics
 
 MAX_SEEDS = 10_000
 COLUMNS = (
@@ -71,19 +76,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=run)
 
 
-def verdict(metrics: dict) -> str:
+def verdict(metrics: RunMetrics) -> str:
     """``ok`` or the reasons a run fails the check, comma-separated."""
     reasons = []
-    if not metrics["completed"]:
-        reasons.append(metrics["exit_status"])
-    if metrics["collisions"]:
+    if not metrics.completed:
+        reasons.append(metrics.exit_status)
+    if metrics.flight.collisions:
         reasons.append("collision")
-    if (metrics["fov_intrusion_s"] or 0.0) > 0.0:
+    if (metrics.flight.fov_intrusion_s or 0.0) > 0.0:
         reasons.append("view intrusion")
     return ", ".join(dict.fromkeys(reasons)) or "ok"
 
 
-def summary_line(flown: list[dict]) -> str:
+def summary_line(flown: list[RunMetrics]) -> str:
     """Success rate and the worst margins over all runs (hull clearances, m)."""
 
     def worst(values) -> str:
@@ -91,17 +96,21 @@ def summary_line(flown: list[dict]) -> str:
         return f"{min(values):.3f}" if values else "-"
 
     passed = sum(verdict(m) == "ok" for m in flown)
-    view = [min((m.get("min_frustum_distance_m") or {}).values(), default=None) for m in flown]
+    view = [min(m.flight.min_frustum_distance_m.values(), default=None) for m in flown]
     return (
         f"runs {len(flown)}, passed {passed} ({100.0 * passed / max(len(flown), 1):.0f} %); "
-        f"worst clearance {worst(m['min_clearance_m'] for m in flown)} m, separation "
-        f"{worst(m['min_separation_m'] for m in flown)} m, view distance {worst(view)} m"
+        f"worst clearance {worst(m.flight.min_clearance_m for m in flown)} m, separation "
+        f"{worst(m.flight.min_separation_m for m in flown)} m, view distance {worst(view)} m"
     )
 
 
-def mean_quality(metrics: dict) -> float | None:
+def mean_quality(metrics: RunMetrics) -> float | None:
     """Mean overall light quality (0-1) of the scored segments; None when none was scored."""
-    scores = [e["quality"] for e in metrics["lighting"] if e.get("quality") is not None]
+    scores = [
+        e.scores.quality
+        for e in metrics.lighting
+        if e.scores is not None and math.isfinite(e.scores.quality)
+    ]
     return sum(scores) / len(scores) if scores else None
 
 
@@ -140,11 +149,12 @@ def run(args: argparse.Namespace) -> int:
             None, "--workers", f"must be in 1..64, got {args.workers}", "use --workers 2 here"
         )
     missions = list(args.missions) or [default_mission()]
-    if args.fault:  # a bad --fault or a fault a mission refuses stops the check before flying
-        from lightcrew.mission.overrides import load_mission_with_faults
+    # Every mission (with its --fault texts) is checked before any flies: a bad second mission
+    # must not cost the first one's flight and leave no summary.
+    from lightcrew.mission.overrides import load_mission_with_faults
 
-        for mission in missions:
-            load_mission_with_faults(mission, args.fault)
+    for mission in missions:
+        load_mission_with_faults(mission, args.fault)
     jobs = []
     for mission in missions:
         for seed in range(args.seeds):
@@ -175,20 +185,20 @@ def run(args: argparse.Namespace) -> int:
             [
                 mission.stem,
                 str(seed),
-                m["exit_status"],
-                _fmt(m["sim_time_s"], 1),
-                _fmt(m["realtime_factor"], 1),
-                str(m["collisions"]),
-                _fmt(m["fov_intrusion_s"]),
-                _fmt(m["min_clearance_m"]),
-                _fmt(m["min_separation_m"]),
-                _fmt(m["tracking_rmse_m"]),
-                str(m["mpc"]["failures"]),
+                m.exit_status,
+                _fmt(m.sim_time_s, 1),
+                _fmt(m.realtime_factor, 1),
+                str(m.flight.collisions),
+                _fmt(m.flight.fov_intrusion_s),
+                _fmt(m.flight.min_clearance_m),
+                _fmt(m.flight.min_separation_m),
+                _fmt(m.flight.tracking_rmse_m),
+                str(m.mpc.failures),
                 _fmt(mean_quality(m)),
                 result,
             ]
         )
-        print(f"{mission.stem} seed {seed}: {m['exit_status']}, {result}", flush=True)
+        print(f"{mission.stem} seed {seed}: {m.exit_status}, {result}", flush=True)
     print()
     print(format_table(rows))
     print(summary_line(flown))
@@ -196,8 +206,9 @@ def run(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def _fly(mission: Path, config, faults: list[str]) -> dict:
-    """One run of the check (module level: worker processes import it)."""
+def _fly(mission: Path, config, faults: list[str]) -> RunMetrics:
+    """One run of the check (module level: worker processes import it; the metrics come back
+    pickled)."""
     from lightcrew.run.runner import run_mission
 
     return run_mission(mission, config, faults).metrics
