@@ -9,7 +9,7 @@ wider rings at other heights — so the result is deterministic and, where the f
 free place, identical to what the runner chose before this module.
 
 Where no candidate satisfies every rule, :func:`plan_start_positions` raises
-:class:`NoStartPosition` naming the follower and the rule that failed most narrowly, so the
+:class:`NoStartPositionError` naming the follower and the rule that failed most narrowly, so the
 mission layer can refuse the mission with one clear error (``validate`` and ``run`` alike).
 """
 
@@ -33,7 +33,7 @@ VIEW_MARGIN_M = 0.3
 """A start must lie at least this far outside the view pyramid, m."""
 
 
-class NoStartPosition(ValueError):
+class NoStartPositionError(ValueError):
     """No start for ``follower`` satisfies the rules; ``reason`` says which failed closest."""
 
     def __init__(self, follower: str, reason: str) -> None:
@@ -91,7 +91,7 @@ def plan_start_positions(
 
     role_sides: +1 for a role on the camera's left, −1 on its right, 0 for either.
     signed_distance: (N, 3) points -> (N,) signed distance to the nearest obstacle, m.
-    Raises :class:`NoStartPosition` when a follower has no start satisfying every rule.
+    Raises :class:`NoStartPositionError` when a follower has no start satisfying every rule.
     """
     placed = [np.asarray(camera.position_m, dtype=float)]
     lo = np.asarray(interior_min_m, dtype=float)
@@ -126,7 +126,7 @@ def plan_start_positions(
             }
             passing = {rule: int(mask.sum()) for rule, mask in rules.items()}
             failing = min(passing, key=passing.get)
-            raise NoStartPosition(
+            raise NoStartPositionError(
                 name,
                 f"none of {len(candidates)} places around the camera's start is {failing} "
                 "together with the other rules",
@@ -137,4 +137,4 @@ def plan_start_positions(
     return np.array(starts).reshape(len(follower_names), 3)
 
 
-__all__ = ["NoStartPosition", "StartCamera", "plan_start_positions"]
+__all__ = ["NoStartPositionError", "StartCamera", "plan_start_positions"]

@@ -7,7 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from lightcrew.controllers.start_poses import NoStartPosition, StartCamera, plan_start_positions
+from lightcrew.controllers.start_poses import (
+    NoStartPositionError,
+    StartCamera,
+    plan_start_positions,
+)
 from lightcrew.controllers.view_pyramid import half_angles_rad
 from lightcrew.controllers.view_pyramid import signed_distance as view_distance
 
@@ -41,7 +45,7 @@ def test_a_boxed_in_camera_is_refused_naming_the_follower() -> None:
     def boxed(points: np.ndarray) -> np.ndarray:
         return 0.5 - np.linalg.norm(points - CAMERA.position_m, axis=1)  # walls 0.5 m around
 
-    with pytest.raises(NoStartPosition, match=r"'key'.*from obstacles") as caught:
+    with pytest.raises(NoStartPositionError, match=r"'key'.*from obstacles") as caught:
         plan_start_positions(CAMERA, ("key",), (-1.0,), 1.0, boxed, LO, HI)
     assert caught.value.follower == "key"
 
