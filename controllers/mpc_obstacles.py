@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import os
 
 import casadi as ca
 import numpy as np
@@ -137,33 +136,24 @@ void clearances(const double *points, long sets, long m, const double *boxes, lo
 }
 """
 
-_KERNEL: ctypes._CFuncPtr | None = None
-_TRIED = False
+_POINTER, _LONG = ctypes.c_void_p, ctypes.c_long
+_CLEARANCES = native.Kernel(
+    "clearances",
+    KERNEL_SOURCE,
+    KERNEL_FLAGS,
+    KERNEL_SUBFOLDER,
+    symbol="clearances",
+    argtypes=(_POINTER, _LONG, _LONG, _POINTER, _LONG, _POINTER),  # points, sets, m, boxes, n, out
+    switch="LIGHTCREW_GEOMETRY_KERNEL",
+    fallback="obstacle clearances in NumPy (slower)",
+    logger=LOGGER,
+)
 
 
 def clearance_kernel() -> ctypes._CFuncPtr | None:
     """The compiled ``clearances`` (:data:`KERNEL_SOURCE`), built on first use; None for the
     NumPy code (``LIGHTCREW_GEOMETRY_KERNEL=python``, or no compiler: a warning says so once)."""
-    global _KERNEL, _TRIED
-    if os.environ.get("LIGHTCREW_GEOMETRY_KERNEL", "c") == "python":
-        return None
-    if not _TRIED:
-        _TRIED = True
-        try:
-            library = native.load_library(
-                "clearances", KERNEL_SOURCE, KERNEL_FLAGS, KERNEL_SUBFOLDER
-            )
-        except (OSError, RuntimeError) as error:
-            LOGGER.warning("obstacle clearances in NumPy (slower): %s", error)
-        else:
-            function = library.clearances
-            function.argtypes = [
-                ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_void_p, ctypes.c_long,
-                ctypes.c_void_p,
-            ]  # fmt: skip
-            function.restype = None
-            _KERNEL = function
-    return _KERNEL
+    return _CLEARANCES()
 
 
 def _address(array: np.ndarray) -> int:

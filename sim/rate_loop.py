@@ -1,14 +1,19 @@
 """The flight controller's rate loop compiled to C: attitude P, body-rate PID and allocation.
 
-:meth:`lightcrew.sim.flight_controller.FlightController._inner` runs at 500 Hz per UAV; in plain
-Python it costs about 5.4 µs a call (this machine): for three UAVs, half of a physics step. This
-module holds the same computation as C source (:data:`C_SOURCE`), compiled with gcc
-once and cached on disk by a hash of the code and flags (:mod:`lightcrew.native`;
-``$LIGHTCREW_CACHE_DIR`` or ``~/.cache/lightcrew/fc``), and called through ``ctypes`` on one
-buffer of doubles per UAV (:class:`Slot`): about 1.7 µs a call, the Python side included.
+:class:`lightcrew.sim.rate_control.RateControl` runs at 500 Hz per UAV; in plain Python it costs
+about 5.4 µs a call (this machine): for three UAVs, half of a physics step. This module holds the
+same computation as C source (:data:`C_SOURCE`), compiled with gcc once and cached on disk by a
+hash of the code and flags (:class:`lightcrew.native.Kernel`; ``$LIGHTCREW_CACHE_DIR`` or
+``~/.cache/lightcrew/fc``), and called through ``ctypes`` on one buffer of doubles per UAV
+(:class:`Slot`): about 1.7 µs a call, the Python side included.
 
-The C code is the Python code of ``FlightController._inner_python`` operation for operation, in
-the same order, compiled without fast-math and without contraction into fused multiply-adds
+The buffer's layout is one table, :data:`LAYOUT` (field name, length, meaning; offsets follow
+from the order): the Python side reads and writes it through :data:`FIELDS` and the slices
+below, and the C source gets a ``#define`` per field generated from the same table
+(:data:`C_DEFINES`), so neither side holds a bare offset.
+
+The C code is the Python code of ``RateControl.run_python`` operation for operation, in the same
+order, compiled without fast-math and without contraction into fused multiply-adds
 (``-ffp-contract=off``), and it calls the same libm functions: the results are bit-identical
 (``tests/test_fc_fused.py`` checks it on random inputs and on a closed-loop flight). Where gcc is
 missing or the build fails, :func:`kernel` returns None and the controller runs the Python code
@@ -19,8 +24,8 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import os
-from pathlib import Path
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 from lightcrew import native
 
@@ -29,21 +34,124 @@ LOGGER = logging.getLogger(__name__)
 CACHE_SUBFOLDER = "fc"
 COMPILE_FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
 
-# Buffer layout (doubles): inputs, state, outputs, then the constants of one controller.
-Q, RATES, ATT_SP, THRUST, YAW_FF, USE_RATES_SP, RATES_SP = 0, 4, 7, 11, 12, 13, 14
-"""Inputs: attitude (w, x, y, z), body rates (3), attitude setpoint (4), collective thrust (N),
-yaw-rate feed-forward (rad/s), 1.0 to fly the body-rate setpoint at RATES_SP (3) directly."""
-RATE_DOT, RATE_PREV, HAVE_PREV, RATE_INT = 17, 20, 23, 24
-"""State: low-passed rate derivative (3), previous body rates (3), 1.0 once they exist, rate
-integrator (3)."""
-OUT_RATES_SP, OUT_THRUSTS = 27, 30
-"""Outputs: body-rate setpoint (3), rotor thrusts (4)."""
-CONSTANTS = 34
-"""First of the controller's constants, in the order of ``FlightController._inner_k``."""
-N_CONSTANTS = 44
-SIZE = CONSTANTS + N_CONSTANTS
+LAYOUT: tuple[tuple[str, str, int, str], ...] = (
+    # section, name (Python and C), length in doubles, meaning
+    ("input", "Q", 4, "attitude estimate (w, x, y, z), body to world"),
+    ("input", "RATES", 3, "body rates (roll, pitch, yaw), rad/s"),
+    ("input", "ATT_SP", 4, "attitude setpoint (w, x, y, z)"),
+    ("input", "THRUST", 1, "collective thrust setpoint, N"),
+    ("input", "YAW_FF", 1, "yaw-rate feed-forward, rad/s"),
+    ("input", "USE_RATES_SP", 1, "1.0: fly RATES_SP directly; 0.0: the attitude law"),
+    ("input", "RATES_SP", 3, "body-rate setpoint of a RatesSetpoint, rad/s"),
+    ("state", "RATE_DOT", 3, "low-passed derivative of the body rates, rad/s^2"),
+    ("state", "RATE_PREV", 3, "previous body rates, rad/s"),
+    ("state", "HAVE_PREV", 1, "1.0 once RATE_PREV holds rates"),
+    ("state", "RATE_INT", 3, "rate integrator, rad/s^2"),
+    ("output", "OUT_RATES_SP", 3, "body-rate setpoint flown, rad/s"),
+    ("output", "OUT_THRUSTS", 4, "rotor thrusts 1..4, N"),
+    ("constant", "ATT_P", 2, "attitude P roll, pitch (mc_roll_p, mc_pitch_p), 1/s"),
+    ("constant", "YAW_P_WEIGHTED", 1, "mc_yaw_p / mc_yaw_weight, 1/s"),
+    ("constant", "YAW_WEIGHT", 1, "mc_yaw_weight"),
+    ("constant", "RATE_MAX", 3, "body-rate limits (roll, pitch, yaw), rad/s"),
+    ("constant", "RATE_D_ALPHA", 1, "low-pass factor of the rate derivative (rate_d_lp)"),
+    ("constant", "INV_DT", 1, "1 / rate-loop period, 1/s"),
+    ("constant", "DT", 1, "rate-loop period, s"),
+    ("constant", "RATE_P", 3, "rate P (roll, pitch, yaw), 1/s"),
+    ("constant", "RATE_I", 3, "rate I (roll, pitch, yaw), 1/s^2"),
+    ("constant", "RATE_D", 3, "rate D (roll, pitch, yaw)"),
+    ("constant", "INT_LIM_RP", 1, "rate integrator limit, roll and pitch, rad/s^2"),
+    ("constant", "INT_LIM_YAW", 1, "rate integrator limit, yaw, rad/s^2"),
+    ("constant", "INERTIA", 3, "inertia about the centre of mass (jx, jy, jz), kg m^2"),
+    ("constant", "INERTIA_CROSS", 3, "(jz - jy, jx - jz, jy - jx) of omega x J omega, kg m^2"),
+    ("constant", "THRUST_MAX", 1, "rotor thrust limit, N"),
+    ("constant", "MIXER", 16, "allocation, row-major: rotor i = row i . (thrust, tx, ty, tz)"),
+)
+"""The rate loop's buffer of doubles, in order: inputs, state, outputs, then the constants of one
+controller. Sections are contiguous."""
 
-C_SOURCE = r"""
+
+@dataclass(frozen=True)
+class Field:
+    """One field of the buffer: ``length`` doubles from ``offset``."""
+
+    name: str
+    section: str
+    offset: int
+    length: int
+    meaning: str
+
+    @property
+    def stop(self) -> int:
+        return self.offset + self.length
+
+    @property
+    def slice(self) -> slice:
+        return slice(self.offset, self.stop)
+
+
+def _fields() -> dict[str, Field]:
+    fields: dict[str, Field] = {}
+    offset = 0
+    for section, name, length, meaning in LAYOUT:
+        if name in fields or length < 1:
+            raise ValueError(f"rate loop layout: {name} repeated or empty")
+        fields[name] = Field(name, section, offset, length, meaning)
+        offset += length
+    return fields
+
+
+FIELDS = _fields()
+"""Field name → :class:`Field`, from :data:`LAYOUT`."""
+SIZE = sum(f.length for f in FIELDS.values())
+"""Doubles in one buffer."""
+SECTIONS = ("input", "state", "output", "constant")
+
+
+def span(first: str, last: str) -> slice:
+    """The buffer slice from field ``first`` through field ``last`` (inclusive)."""
+    start, stop = FIELDS[first].offset, FIELDS[last].stop
+    if stop <= start:
+        raise ValueError(f"rate loop layout: {last} comes before {first}")
+    return slice(start, stop)
+
+
+def section(name: str) -> slice:
+    """The buffer slice holding all fields of section ``name`` (contiguous)."""
+    fields = [f for f in FIELDS.values() if f.section == name]
+    if not fields:
+        raise ValueError(f"rate loop layout has no section {name!r}")
+    whole = span(fields[0].name, fields[-1].name)
+    if whole.stop - whole.start != sum(f.length for f in fields):
+        raise ValueError(f"rate loop layout: section {name} is not contiguous")
+    return whole
+
+
+if tuple(dict.fromkeys(f.section for f in FIELDS.values())) != SECTIONS:
+    raise ValueError(f"rate loop layout: sections must come in the order {SECTIONS}")
+
+INPUTS_ATTITUDE = span("Q", "USE_RATES_SP")
+"""The inputs written when the attitude law runs (RATES_SP is then not read)."""
+INPUTS_RATES = span("Q", "RATES_SP")
+"""The inputs written when a body-rate setpoint is flown directly."""
+STATE = section("state")
+RATE_INT = FIELDS["RATE_INT"].slice
+OUTPUTS = section("output")
+"""Body-rate setpoint (3) then rotor thrusts (4), the order ``RateControl`` unpacks."""
+CONSTANTS = section("constant")
+if span("OUT_RATES_SP", "OUT_THRUSTS") != OUTPUTS or INPUTS_RATES.stop != STATE.start:
+    raise ValueError("rate loop layout: the inputs and outputs are not in the unpacked order")
+
+C_DEFINES = (
+    "/* The buffer layout, generated from lightcrew.sim.rate_loop.LAYOUT (offsets in doubles). */\n"
+    + "".join(
+        f"#define {f.name} {f.offset} /* {f.section}, {f.length}: {f.meaning} */\n"
+        for f in FIELDS.values()
+    )
+    + f"#define RATE_LOOP_SIZE {SIZE}\n"
+)
+"""One ``#define`` per field of :data:`LAYOUT`: the only offsets the C source uses."""
+
+_C_BODY = r"""
 #include <math.h>
 
 /* Python's min/max of two floats: the first argument unless the second compares smaller/larger. */
@@ -53,26 +161,30 @@ static double clamp(double v, double lim) { return v > lim ? lim : (v < -lim ? -
 
 void rate_loop(double *b)
 {
-    const double *k = b + 34;
-    const double kr = k[0], kp = k[1], ky_w = k[2], yaw_weight = k[3];
-    const double mr = k[4], mp = k[5], my = k[6];
-    const double rd_alpha = k[7], inv_dt = k[8], dt = k[9];
-    const double kpx = k[10], kpy = k[11], kpz = k[12], kix = k[13], kiy = k[14], kiz = k[15];
-    const double kdx = k[16], kdy = k[17], kdz = k[18], lim_rp = k[19], lim_y = k[20];
-    const double jx = k[21], jyz = k[22], jy = k[23], jzx = k[24], jz = k[25], jxy = k[26];
-    const double fmax = k[27];
-    const double m00 = k[28], m01 = k[29], m02 = k[30], m03 = k[31];
-    const double m10 = k[32], m11 = k[33], m12 = k[34], m13 = k[35];
-    const double m20 = k[36], m21 = k[37], m22 = k[38], m23 = k[39];
-    const double m30 = k[40], m31 = k[41], m32 = k[42], m33 = k[43];
-    const double w = b[0], x = b[1], y = b[2], z = b[3];
-    const double wx = b[4], wy = b[5], wz = b[6];
-    const double thrust = b[11];
+    const double kr = b[ATT_P], kp = b[ATT_P + 1];
+    const double ky_w = b[YAW_P_WEIGHTED], yaw_weight = b[YAW_WEIGHT];
+    const double mr = b[RATE_MAX], mp = b[RATE_MAX + 1], my = b[RATE_MAX + 2];
+    const double rd_alpha = b[RATE_D_ALPHA], inv_dt = b[INV_DT], dt = b[DT];
+    const double kpx = b[RATE_P], kpy = b[RATE_P + 1], kpz = b[RATE_P + 2];
+    const double kix = b[RATE_I], kiy = b[RATE_I + 1], kiz = b[RATE_I + 2];
+    const double kdx = b[RATE_D], kdy = b[RATE_D + 1], kdz = b[RATE_D + 2];
+    const double lim_rp = b[INT_LIM_RP], lim_y = b[INT_LIM_YAW];
+    const double jx = b[INERTIA], jy = b[INERTIA + 1], jz = b[INERTIA + 2];
+    const double jyz = b[INERTIA_CROSS], jzx = b[INERTIA_CROSS + 1], jxy = b[INERTIA_CROSS + 2];
+    const double fmax = b[THRUST_MAX];
+    const double *m = b + MIXER; /* row-major 4 x 4: rotor i, then (thrust, tx, ty, tz) */
+    const double m00 = m[0], m01 = m[1], m02 = m[2], m03 = m[3];
+    const double m10 = m[4], m11 = m[5], m12 = m[6], m13 = m[7];
+    const double m20 = m[8], m21 = m[9], m22 = m[10], m23 = m[11];
+    const double m30 = m[12], m31 = m[13], m32 = m[14], m33 = m[15];
+    const double w = b[Q], x = b[Q + 1], y = b[Q + 2], z = b[Q + 3];
+    const double wx = b[RATES], wy = b[RATES + 1], wz = b[RATES + 2];
+    const double thrust = b[THRUST];
     double rp, rq, rr;
-    if (b[13] != 0.0) {
-        rp = b[14]; rq = b[15]; rr = b[16];
+    if (b[USE_RATES_SP] != 0.0) {
+        rp = b[RATES_SP]; rq = b[RATES_SP + 1]; rr = b[RATES_SP + 2];
     } else {
-        const double dw = b[7], dx = b[8], dy = b[9], dz = b[10];
+        const double dw = b[ATT_SP], dx = b[ATT_SP + 1], dy = b[ATT_SP + 2], dz = b[ATT_SP + 3];
         double aw, ax, ay, az;
         const double ex = 2.0 * (x * z + w * y);
         const double ey = 2.0 * (y * z - w * x);
@@ -107,7 +219,7 @@ void rate_loop(double *b)
         rp = kr * sign * (w * tx - x * tw - y * tz + z * ty);
         rq = kp * sign * (w * ty + x * tz - y * tw - z * tx);
         rr = ky_w * sign * (w * tz - x * ty + y * tx - z * tw);
-        const double ff = b[12];
+        const double ff = b[YAW_FF];
         if (ff != 0.0) {
             rp += 2.0 * (x * z - w * y) * ff;
             rq += 2.0 * (y * z + w * x) * ff;
@@ -117,15 +229,15 @@ void rate_loop(double *b)
         rq = clamp(rq, mp);
         rr = clamp(rr, my);
     }
-    b[27] = rp; b[28] = rq; b[29] = rr;
+    b[OUT_RATES_SP] = rp; b[OUT_RATES_SP + 1] = rq; b[OUT_RATES_SP + 2] = rr;
     const double ex = rp - wx, ey = rq - wy, ez = rr - wz;
-    double *rd = b + 17, *prev = b + 20, *ri = b + 24;
-    if (b[23] != 0.0) {
+    double *rd = b + RATE_DOT, *prev = b + RATE_PREV, *ri = b + RATE_INT;
+    if (b[HAVE_PREV] != 0.0) {
         rd[0] += rd_alpha * ((wx - prev[0]) * inv_dt - rd[0]);
         rd[1] += rd_alpha * ((wy - prev[1]) * inv_dt - rd[1]);
         rd[2] += rd_alpha * ((wz - prev[2]) * inv_dt - rd[2]);
     }
-    prev[0] = wx; prev[1] = wy; prev[2] = wz; b[23] = 1.0;
+    prev[0] = wx; prev[1] = wy; prev[2] = wz; b[HAVE_PREV] = 1.0;
     const double alx = kpx * ex + ri[0] - kdx * rd[0];
     const double aly = kpy * ey + ri[1] - kdy * rd[1];
     const double alz = kpz * ez + ri[2] - kdz * rd[2];
@@ -165,56 +277,60 @@ void rate_loop(double *b)
     if (rp_scale >= 1.0 || ex * alx < 0.0) ri[0] = clamp(ri[0] + kix * ex * dt, lim_rp);
     if (rp_scale >= 1.0 || ey * aly < 0.0) ri[1] = clamp(ri[1] + kiy * ey * dt, lim_rp);
     if (ys >= 1.0 || ez * alz < 0.0) ri[2] = clamp(ri[2] + kiz * ez * dt, lim_y);
+    double *out = b + OUT_THRUSTS;
     for (int i = 0; i < 4; i++) {
         const double f = u[i] + ys * yv[i];
-        b[30 + i] = f > fmax ? fmax : (f < 0.0 ? 0.0 : f);
+        out[i] = f > fmax ? fmax : (f < 0.0 ? 0.0 : f);
     }
 }
 """
 
-_KERNEL: ctypes._CFuncPtr | None = None
-_TRIED = False
+C_SOURCE = C_DEFINES + _C_BODY
+"""The rate loop: the generated layout, then ``void rate_loop(double *b)``."""
 
-
-def cache_dir() -> Path:
-    """Folder holding the compiled library (created)."""
-    return native.cache_dir(CACHE_SUBFOLDER)
-
-
-def _build() -> Path:
-    return native.build_library("rate_loop", C_SOURCE, COMPILE_FLAGS, CACHE_SUBFOLDER)
+_KERNEL = native.Kernel(
+    "rate_loop",
+    C_SOURCE,
+    COMPILE_FLAGS,
+    CACHE_SUBFOLDER,
+    symbol="rate_loop",
+    argtypes=[ctypes.c_void_p],
+    switch="LIGHTCREW_FC_KERNEL",
+    fallback="flight controller rate loop in Python (slower)",
+    logger=LOGGER,
+)
 
 
 def kernel() -> ctypes._CFuncPtr | None:
     """The compiled ``rate_loop(double *buffer)``, built on first use; None for the Python code
     (``LIGHTCREW_FC_KERNEL=python``, or no compiler: a warning says so once)."""
-    global _KERNEL, _TRIED
-    if os.environ.get("LIGHTCREW_FC_KERNEL", "c") == "python":
-        return None
-    if not _TRIED:
-        _TRIED = True
-        try:
-            function = ctypes.CDLL(str(_build())).rate_loop
-        except (OSError, RuntimeError) as error:
-            LOGGER.warning("flight controller rate loop in Python (slower): %s", error)
-        else:
-            function.argtypes = [ctypes.c_void_p]
-            function.restype = None
-            _KERNEL = function
-    return _KERNEL
+    return _KERNEL()
 
 
 class Slot:
     """One controller's buffer for :func:`kernel`: ``values`` (ctypes doubles, :data:`SIZE`)
-    and its address ``pointer``; the constants are written once."""
+    and its address ``pointer``; the constants (field name → value or values, every field of
+    the ``constant`` section) are written once."""
 
-    def __init__(self, constants: tuple[float, ...]) -> None:
-        if len(constants) != N_CONSTANTS:
-            raise ValueError(f"the rate loop takes {N_CONSTANTS} constants, got {len(constants)}")
+    def __init__(self, constants: Mapping[str, float | Sequence[float]]) -> None:
+        expected = [f.name for f in FIELDS.values() if f.section == "constant"]
+        if sorted(constants) != sorted(expected):
+            raise ValueError(
+                f"the rate loop takes the constants {expected}, got {sorted(constants)}"
+            )
         self.values = (ctypes.c_double * SIZE)()
-        self.values[CONSTANTS:SIZE] = constants
+        for name, value in constants.items():
+            field = FIELDS[name]
+            values = (value,) if isinstance(value, int | float) else tuple(value)
+            if len(values) != field.length:
+                raise ValueError(f"rate loop constant {name}: {field.length} values, got {values}")
+            self.values[field.slice] = values
         self.pointer = ctypes.addressof(self.values)
 
     def reset(self) -> None:
         """Clear the rate loop's state (derivative, previous rates, integrator)."""
-        self.values[RATE_DOT:OUT_RATES_SP] = (0.0,) * (OUT_RATES_SP - RATE_DOT)
+        self.values[STATE] = (0.0,) * (STATE.stop - STATE.start)
+
+    def clear_integrator(self) -> None:
+        """Clear the rate integrator alone (while disarmed)."""
+        self.values[RATE_INT] = (0.0,) * (RATE_INT.stop - RATE_INT.start)

@@ -158,7 +158,7 @@ def test_rotor_saturation_does_not_wind_up_the_integrators() -> None:
         s.data.xfrc_applied[uav.body_id, :3] = (5.0, 0.0, -14.0) if on else (0.0, 0.0, 0.0)
         if on:
             saturated.append(max(s.data.actuator_force[:4]) >= 8.55 - 1e-6)
-        vertical_integral.append(fc._vel_int[2])
+        vertical_integral.append(fc.position_control.velocity_integral[2])
 
     sim.every(sim.dt, load)
     sim.run(12.0)

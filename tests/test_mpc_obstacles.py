@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import logging
 
 import casadi as ca
@@ -198,9 +199,15 @@ def test_the_numpy_fallback_gives_the_same_values(monkeypatch):
     )
 
 
+def _unloaded_kernel(monkeypatch) -> None:
+    """This test's own copy of the kernel loader, not yet built or loaded (restored after)."""
+    kernel = copy.copy(mpc_obstacles._CLEARANCES)
+    kernel.forget()
+    monkeypatch.setattr(mpc_obstacles, "_CLEARANCES", kernel)
+
+
 def test_without_a_compiler_one_warning_then_numpy(monkeypatch, tmp_path, caplog):
-    monkeypatch.setattr(mpc_obstacles, "_KERNEL", None)
-    monkeypatch.setattr(mpc_obstacles, "_TRIED", False)
+    _unloaded_kernel(monkeypatch)
     monkeypatch.setattr(native, "COMPILER", "no-such-compiler-lightcrew")
     monkeypatch.setenv("LIGHTCREW_CACHE_DIR", str(tmp_path))
     with caplog.at_level(logging.WARNING, logger=mpc_obstacles.__name__):
@@ -215,8 +222,7 @@ def test_without_a_compiler_one_warning_then_numpy(monkeypatch, tmp_path, caplog
 
 def test_native_builds_into_the_cache_and_reports_gcc_errors(monkeypatch, tmp_path):
     monkeypatch.setenv("LIGHTCREW_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(mpc_obstacles, "_KERNEL", None)
-    monkeypatch.setattr(mpc_obstacles, "_TRIED", False)
+    _unloaded_kernel(monkeypatch)
     assert mpc_obstacles.clearance_kernel() is not None  # a cold build in an empty cache
     built = list(tmp_path.glob("clearances_*.so"))
     assert len(built) == 1
