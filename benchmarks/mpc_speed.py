@@ -38,10 +38,15 @@ from pathlib import Path
 import numpy as np
 
 from lightcrew.controllers import codegen_cache
+from lightcrew.controllers.formation_mpc import (
+    FormationMPC,
+    FormationSetup,
+    SolverSetup,
+    advance_states,
+)
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.plans import UAVState
 from lightcrew.controllers.reference import reference_from_mission
-from lightcrew.controllers.step import FormationMPC, advance_states
 from lightcrew.controllers.view_pyramid import half_angles_rad, signed_distance
 from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import default_mission
@@ -144,9 +149,10 @@ def run(
     roles, offsets = CONFIGURATIONS[config]
     started = time.perf_counter()
     compiles_before = len(codegen_cache.COMPILE_LOG)
-    mpc = FormationMPC(mission.mpc, obstacles, reference, roles, backend=backend,
-                       intensity_cd=mission.formation.intensity_cd,
-                       distance_offsets_m=offsets)  # fmt: skip
+    formation = FormationSetup(
+        roles, intensity_cd=mission.formation.intensity_cd, distance_offsets_m=offsets
+    )
+    mpc = FormationMPC(mission.mpc, obstacles, reference, formation, SolverSetup(backend=backend))
     build_s = time.perf_counter() - started
     compiles = codegen_cache.COMPILE_LOG[compiles_before:]
     states = _start_states(mpc, mission.path.positions_m[0], obstacles)

@@ -37,6 +37,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 
@@ -44,6 +45,9 @@ from lightcrew.sim.fleet import Fleet, UavSpec
 from lightcrew.sim.flight_controller import Mode
 from lightcrew.sim.loop import Simulation
 from lightcrew.sim.setpoints import GimbalSetpoint, TrajectorySetpoint
+
+if TYPE_CHECKING:
+    from lightcrew.run.results import RunMetrics
 
 RING_M = 4.5
 RADIUS_M = 1.0
@@ -127,8 +131,8 @@ TOUR_SPLIT = (
 )
 
 
-def fly_tour() -> dict:
-    """One run of the default mission without video or scoring; its metrics.json content."""
+def fly_tour() -> RunMetrics:
+    """One run of the default mission without video or scoring; its metrics."""
     from lightcrew.paths import default_mission
     from lightcrew.run.config import RunConfig
     from lightcrew.run.runner import run_mission
@@ -179,7 +183,7 @@ def measured_split() -> dict[str, float]:
     finally:
         for owner, name, original in originals:
             setattr(owner, name, original)
-    loop_s = metrics["timing"]["loop_s"]
+    loop_s = metrics.timing.loop_s
     split = {key: round(value, 3) for key, value in sorted(spent.items(), key=lambda kv: -kv[1])}
     split["loop itself (rest)"] = round(loop_s - sum(spent.values()), 3)
     split["loop_s"] = round(loop_s, 3)
@@ -190,23 +194,22 @@ def measure_tour(repeats: int) -> dict[str, object]:
     """The default mission without video or scoring, ``repeats`` times: the median run's figures."""
     load_before = os.getloadavg()[0]
     runs = [fly_tour() for _ in range(repeats)]
-    runs.sort(key=lambda m: m["realtime_factor"])
+    runs.sort(key=lambda m: m.realtime_factor or 0.0)
     median = runs[len(runs) // 2]
-    timing = median["timing"]
+    timing = median.timing
+    split = {key: getattr(timing, key) for key in TOUR_SPLIT}
     return {
-        "mission": median["mission"],
-        "realtime_factor": median["realtime_factor"],
-        "realtime_factor_min": runs[0]["realtime_factor"],
-        "realtime_factor_max": runs[-1]["realtime_factor"],
-        "sim_time_s": median["sim_time_s"],
-        "loop_s": round(timing["loop_s"], 3),
-        "split_s": {key: round(timing.get(key, 0.0), 3) for key in TOUR_SPLIT},
-        "other_tasks_s": round(
-            timing["loop_s"] - sum(timing.get(key, 0.0) for key in TOUR_SPLIT), 3
-        ),
-        "collisions": median["collisions"],
-        "min_clearance_m": median["min_clearance_m"],
-        "tracking_rmse_m": median["tracking_rmse_m"],
+        "mission": median.mission,
+        "realtime_factor": median.realtime_factor,
+        "realtime_factor_min": runs[0].realtime_factor,
+        "realtime_factor_max": runs[-1].realtime_factor,
+        "sim_time_s": median.sim_time_s,
+        "loop_s": round(timing.loop_s, 3),
+        "split_s": {key: round(value, 3) for key, value in split.items()},
+        "other_tasks_s": round(timing.loop_s - sum(split.values()), 3),
+        "collisions": median.flight.collisions,
+        "min_clearance_m": median.flight.min_clearance_m,
+        "tracking_rmse_m": median.flight.tracking_rmse_m,
         "runs": repeats,
         "split_measured_s": measured_split(),
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],

@@ -13,8 +13,10 @@ there, re-placed every step) when
 - its observed position is farther than ``off_plan_m`` from where that plan puts it now
   (``off_plan``: a member that stopped dead, lost its setpoints or was blown off course).
 
-A lost member rejoins when its plans are fresh again and it is back on them. Every change is a
-:class:`CrewEvent`. World frame ENU, metres, seconds.
+A lost member rejoins when its plans are fresh again and it is back on them. The verdicts are
+kept in the crew's :class:`~lightcrew.controllers.crew_status.CrewStatus` (``lost``, with a
+:class:`~lightcrew.controllers.crew_status.CrewEvent` for every change). World frame ENU,
+metres, seconds.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from lightcrew.controllers.crew_status import CrewEvent, CrewStatus
 from lightcrew.controllers.plans import Plan, UAVState, hover_plan
 
 PLAN_TIMEOUT_PERIODS = 2.5
@@ -33,16 +36,6 @@ OFF_PLAN_M = 0.75
 """Observed position this far from the member's own plan: it is not flying it, m."""
 REJOIN_FRACTION = 0.5
 """A lost member rejoins once it is within this share of ``off_plan_m`` of a fresh plan."""
-
-
-@dataclass(frozen=True)
-class CrewEvent:
-    """A detection or a reaction: ``kind`` happened to ``uav`` at ``t_s`` (MPC names)."""
-
-    t_s: float
-    uav: str
-    kind: str
-    detail: str
 
 
 @dataclass(frozen=True)
@@ -70,6 +63,10 @@ class PlanExchange:
         self.neighbour_std_m = 0.0
         """Standard deviation of the noise on every received plan's position, m."""
         self.dropped = dict.fromkeys(self.names, 0)
+
+    def raise_neighbour_noise(self, std_m: float) -> None:
+        """Received positions get at least ``std_m`` of noise from now on, m."""
+        self.neighbour_std_m = max(self.neighbour_std_m, std_m)
 
     def set_link_fault(self, name: str, fault: LinkFault | None) -> None:
         if fault is None:
@@ -137,11 +134,11 @@ def expected_position(plan: Plan, time_s: float) -> np.ndarray:
 
 
 class CrewMonitor:
-    """Which members the team can rely on (see the module docstring)."""
+    """Which members of ``crew`` the team can rely on (see the module docstring)."""
 
     def __init__(
         self,
-        names: Sequence[str],
+        crew: CrewStatus,
         control_period_s: float,
         horizon_steps: int,
         step_s: float,
@@ -149,37 +146,41 @@ class CrewMonitor:
         plan_timeout_s: float | None = None,
         off_plan_m: float = OFF_PLAN_M,
     ) -> None:
-        self.names = tuple(names)
+        self.crew = crew
+        self.names = crew.names
         self.plan_timeout_s = (
             PLAN_TIMEOUT_PERIODS * control_period_s if plan_timeout_s is None else plan_timeout_s
         )
         self.off_plan_m = off_plan_m
         self.horizon_steps = horizon_steps
         self.step_s = step_s
-        self.lost: dict[str, str] = {}
-        """Lost members and why (``plan_timeout`` or ``off_plan``)."""
-        self.events: list[CrewEvent] = []
+
+    @property
+    def lost(self) -> dict[str, str]:
+        """Lost members and why (``plan_timeout`` or ``off_plan``): the crew's."""
+        return self.crew.lost
+
+    @property
+    def events(self) -> list[CrewEvent]:
+        """The crew's timeline (detections, reactions)."""
+        return self.crew.events
 
     def team_view(
         self, exchange: PlanExchange, time_s: float, states: Mapping[str, UAVState]
     ) -> dict[str, Plan]:
-        """Every member's plan as the team sees it now; updates :attr:`lost` (events)."""
+        """Every member's plan as the team sees it now; updates the crew's ``lost`` (events)."""
         view: dict[str, Plan] = {}
+        lost = self.crew.lost
         for name in self.names:
             received = exchange.latest(name, time_s)
             state = states[name]
             verdict = self._verdict(received, state, time_s)
-            if name in self.lost:
+            if name in lost:
                 if verdict is None and self._back_on_plan(received, state, time_s):
-                    self.events.append(
-                        CrewEvent(time_s, name, "rejoined", "fresh plans, flying them again")
-                    )
-                    del self.lost[name]
+                    self.crew.rejoin(name, time_s)
             elif verdict is not None:
-                reason, detail = verdict
-                self.lost[name] = reason
-                self.events.append(CrewEvent(time_s, name, f"lost_{reason}", detail))
-            if name in self.lost or received is None:
+                self.crew.lose(name, time_s, *verdict)
+            if name in lost or received is None:
                 view[name] = exchange.noisy(
                     hover_plan(name, time_s, state, self.horizon_steps, self.step_s)
                 )

@@ -26,8 +26,8 @@ The mission's ``intensity_cd`` is each light's **maximum**. When a light would n
 ``hold_ratio`` (default) dims every light by the same factor, so the ratios between the roles hold
 and the exposure falls; without it each light is clipped alone. A light that cannot reach the
 target (outside its cone, or behind the surface) keeps its maximum and does not set the common
-factor. The intensity is written as ``model.light_diffuse = I / full_scale_lux`` (as
-:class:`~lightcrew.sim.fleet.Fleet` does at build time) with the specular scaled by ``I / I_max``,
+factor. The intensity is set through the fleet's :class:`~lightcrew.sim.lights.SpotLights` (the
+one writer of ``light_diffuse = I / full_scale_lux``, with the specular scaled by ``I / I_max``),
 so renders and the light scores (which read ``light_diffuse``) use the intensity actually set.
 World frame ENU, metres.
 """
@@ -43,10 +43,7 @@ import mujoco
 import numpy as np
 
 from lightcrew.controllers.formation import role_illuminance_lux
-from lightcrew.photometry import (
-    DEFAULT_FULL_SCALE_LUX,
-    candela_from_diffuse,
-)
+from lightcrew.sim.lights import SpotLights
 from lightcrew.sim.scene import SceneInfo
 
 if TYPE_CHECKING:
@@ -261,36 +258,33 @@ class DimmedMission(Protocol):
 
 
 class LightDimmer:
-    """Sets the spotlights of ``light_ids`` (with their formation ``roles``) in ``model`` from
-    their poses in ``data`` every :meth:`update` (module doc), for the camera ``camera_id``.
-    ``model`` at construction gives each light's specular at its maximum (the fleet is built at
-    ``mission.formation.intensity_cd``). Off when the mission's ``formation.dimming`` is."""
+    """Sets ``lights`` (one per formation role of ``roles``, same order) from their poses in
+    ``data`` every :meth:`update` (module doc), for the camera ``camera_id``; the lights'
+    maximum is ``mission.formation.intensity_cd``. Off when the mission's ``formation.dimming``
+    is."""
 
     def __init__(
         self,
-        model: mujoco.MjModel,
+        lights: SpotLights,
         mission: DimmedMission,
         scene: SceneInfo,
         roles: Sequence[str],
-        light_ids: Sequence[int],
         camera_id: int,
-        full_scale_lux: float = DEFAULT_FULL_SCALE_LUX,
         hold_ratio: bool = True,
         period_s: float = DEFAULT_PERIOD_S,
     ) -> None:
-        if len(roles) != len(light_ids):
+        if len(roles) != len(lights.light_ids):
             raise ValueError("one role per light id")
+        self.lights = lights
         self.mission = mission
         self.roles = tuple(roles)
-        self.light_ids = np.asarray(light_ids, dtype=int)
+        self.light_ids = lights.light_ids
         self.camera_id = int(camera_id)
-        self.full_scale_lux = full_scale_lux
         self.hold_ratio = hold_ratio
         self.period_s = period_s
         self.max_cd = float(mission.formation.intensity_cd)
         self.enabled = bool(mission.formation.dimming)
         self.reference = _reference_index(self.roles)
-        self._specular_at_max = model.light_specular[self.light_ids].copy()
         self._oois = [scene.ooi(s.ooi) for s in mission.segments]
         self._samples: dict[str, SurfaceSamples | None] = {}
         self.settings: tuple[DimmerSetting, ...] = ()
@@ -303,17 +297,15 @@ class LightDimmer:
         self.roles = tuple(roles)
         self.reference = _reference_index(self.roles)
 
-    def intensity_cd(self, model: mujoco.MjModel, role: str) -> float:
-        """The intensity the light of ``role`` has now in ``model``, cd."""
-        light_id = int(self.light_ids[self.roles.index(role)])
-        return candela_from_diffuse(float(model.light_diffuse[light_id][0]), self.full_scale_lux)
+    def intensity_cd(self, role: str) -> float:
+        """The intensity the light of ``role`` has now, cd."""
+        return self.lights.intensity_cd(int(self.light_ids[self.roles.index(role)]))
 
-    def update(
-        self, model: mujoco.MjModel, data: mujoco.MjData, t_s: float
-    ) -> tuple[DimmerSetting, ...]:
+    def update(self, data: mujoco.MjData, t_s: float) -> tuple[DimmerSetting, ...]:
         """Set every light for the segment active at ``t_s`` (s) from the light and camera poses
         in ``data`` (as of the last ``mj_step``/``mj_forward``); returns the settings (nothing
         changes when dimming is off)."""
+        model = self.lights.model
         active = [j for j, role in enumerate(self.roles) if role is not None]
         if not self.enabled or not active:
             return ()
@@ -342,11 +334,7 @@ class LightDimmer:
         lux, ratio = segment.target_lux, segment.key_fill_ratio
         planned = [role_illuminance_lux(r, lux, ratio) for r in roles]
         intensity, required = dimmed_intensities_cd(planned, gains, self.max_cd, self.hold_ratio)
-        model.light_diffuse[ids] = (intensity / self.full_scale_lux)[
-            :, None
-        ]  # diffuse_from_candela
-        specular = self._specular_at_max[active]
-        model.light_specular[ids] = specular * (intensity / self.max_cd)[:, None]
+        self.lights.set_intensity_cd(ids, intensity)
         self.settings = tuple(
             DimmerSetting(
                 role=r,
@@ -362,7 +350,7 @@ class LightDimmer:
 
     def tick(self, sim: Simulation) -> None:
         """:meth:`update` as a :meth:`lightcrew.sim.loop.Simulation.every` task."""
-        self.update(sim.model, sim.data, sim.time_s)
+        self.update(sim.data, sim.time_s)
 
 
 __all__ = [

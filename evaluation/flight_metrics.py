@@ -1,17 +1,19 @@
 """Flight metrics of a closed-loop run: safety, view intrusion, tracking and lighting geometry.
 
 :class:`FlightMetrics` is fed by the runner: contact events every physics tick, a
-:class:`MetricsSample` at the metrics rate (exact geom distances, the frustum test, tracking and
-lighting geometry), the follower pixel counts of each video frame. :meth:`FlightMetrics.summary`
-reduces them with the pure functions below to the numbers of ``metrics.json``
-(docs/outputs.md). World frame ENU, metres, seconds; angles in the summary are degrees.
+:class:`MetricsSample` at the metrics rate (taken by
+:class:`~lightcrew.evaluation.flight_sampler.FlightSampler`: exact geom distances, the frustum
+test, tracking and lighting geometry), the follower pixel counts of each video frame.
+:meth:`FlightMetrics.summary` reduces them with the pure functions below to a
+:class:`FlightSummary`, the flight fields of ``metrics.json`` (docs/outputs.md). World frame
+ENU, metres, seconds; angles in the summary are degrees.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -170,8 +172,8 @@ class FlightMetrics:
             [min(s.frustum_m.values(), default=math.inf) <= 0.0 for s in self.samples], dtype=bool
         )
 
-    def summary(self) -> dict:
-        """The flight fields of metrics.json (docs/outputs.md), rounded, JSON-ready."""
+    def summary(self) -> FlightSummary:
+        """The flight fields of metrics.json (docs/outputs.md), rounded."""
         s = self.samples
         clearance = (
             np.array([x.clearance_m for x in s]) if s else np.zeros((0, len(self.uav_names)))
@@ -182,39 +184,33 @@ class FlightMetrics:
             frames_in = np.array([px > 0 for _, _, px in self.frame_follower_px], dtype=bool)
             video_time = intrusion_time_s(frames_in, self.video_frame_period_s)
         fc_error = np.array([x.fc_error_m for x in s]) if s else np.zeros((0, len(self.uav_names)))
-        out = {
-            "collisions": len(self.contacts),
-            "collision_events": [
-                {
-                    "t_s": round(e.time_s, 4),
-                    "uav": e.uav,
-                    "geom": e.geom,
-                    "other": e.other,
-                    "distance_m": round(e.distance_m, 5),
-                }
+        return FlightSummary(
+            collisions=len(self.contacts),
+            collision_events=tuple(
+                replace(e, time_s=round(e.time_s, 4), distance_m=round(e.distance_m, 5))
                 for e in self.contacts[:20]
-            ],
-            "min_clearance_m": _finite_or_none(clearance.min()) if clearance.size else None,
-            "min_clearance_by_uav_m": {
+            ),
+            min_clearance_m=_finite_or_none(clearance.min()) if clearance.size else None,
+            min_clearance_by_uav_m={
                 name: _finite_or_none(clearance[:, i].min()) if clearance.size else None
                 for i, name in enumerate(self.uav_names)
             },
-            "min_separation_m": _finite_or_none(min((x.separation_m for x in s), default=math.nan)),
-            "fov_intrusion_s": round(max(frustum_time, video_time or 0.0), 6),
-            "fov_intrusion_frustum_s": round(frustum_time, 6),
-            "fov_intrusion_video_s": None if video_time is None else round(video_time, 6),
-            "min_frustum_distance_m": {
+            min_separation_m=_finite_or_none(min((x.separation_m for x in s), default=math.nan)),
+            fov_intrusion_s=round(max(frustum_time, video_time or 0.0), 6),
+            fov_intrusion_frustum_s=round(frustum_time, 6),
+            fov_intrusion_video_s=None if video_time is None else round(video_time, 6),
+            min_frustum_distance_m={
                 role: _finite_or_none(min((x.frustum_m[role] for x in s), default=math.nan))
                 for role in self.follower_roles
             },
-            "tracking_rmse_m": _finite_or_none(
+            tracking_rmse_m=_finite_or_none(
                 tracking_rmse_m(
                     np.array([x.leader_m for x in s]), np.array([x.expert_m for x in s])
                 )
                 if s
                 else math.nan
             ),
-            "heading_rmse_deg": _finite_or_none(
+            heading_rmse_deg=_finite_or_none(
                 heading_rmse_deg(
                     np.array([x.camera_yaw_rad for x in s]),
                     np.array([x.desired_yaw_rad for x in s]),
@@ -222,16 +218,15 @@ class FlightMetrics:
                 if s
                 else math.nan
             ),
-            "fc_tracking_error_m": {
-                "rmse": _finite_or_none(rmse(fc_error)) if fc_error.size else None,
-                "p95": _finite_or_none(np.percentile(fc_error, 95)) if fc_error.size else None,
-                "max": _finite_or_none(fc_error.max()) if fc_error.size else None,
-            },
-            "lighting": self.lighting(),
-        }
-        return out
+            fc_tracking_error_m=TrackingError(
+                rmse=_finite_or_none(rmse(fc_error)) if fc_error.size else None,
+                p95=_finite_or_none(np.percentile(fc_error, 95)) if fc_error.size else None,
+                max=_finite_or_none(fc_error.max()) if fc_error.size else None,
+            ),
+            lighting=self.lighting(),
+        )
 
-    def lighting(self) -> list[dict]:
+    def lighting(self) -> tuple[SegmentGeometry, ...]:
         """One entry per path segment: medians over its samples (see docs/outputs.md)."""
         entries = []
         for index, seg in enumerate(self.segments):
@@ -250,15 +245,70 @@ class FlightMetrics:
                 lux[role] = _finite_or_none(np.median([x.illuminance_lux[role] for x in inside]), 2)
             frames = [px for _, k, px in self.frame_follower_px if k == index]
             entries.append(
-                {
-                    "ooi": seg.ooi,
-                    "technique": seg.technique,
-                    "t_start_s": seg.t_start_s,
-                    "t_end_s": seg.t_end_s,
-                    "light_angle_error_deg": angle_error,
-                    "light_distance_m": distance,
-                    "illuminance_lux": lux,
-                    "followers_in_frame_px": max(frames) if frames else None,
-                }
+                SegmentGeometry(
+                    ooi=seg.ooi,
+                    technique=seg.technique,
+                    t_start_s=seg.t_start_s,
+                    t_end_s=seg.t_end_s,
+                    light_angle_error_deg=angle_error,
+                    light_distance_m=distance,
+                    illuminance_lux=lux,
+                    followers_in_frame_px=max(frames) if frames else None,
+                )
             )
-        return entries
+        return tuple(entries)
+
+
+# ----------------------------------------------------------------------------- the summary
+
+
+@dataclass(frozen=True)
+class TrackingError:
+    """Distance of the UAVs to their position setpoints over all samples (RMS, 95th percentile,
+    largest), m; None without samples."""
+
+    rmse: float | None
+    p95: float | None
+    max: float | None
+
+
+@dataclass(frozen=True)
+class SegmentGeometry:
+    """The flown lighting geometry of one path segment: per follower role, the median over the
+    segment's samples of the light-angle error (deg), the light's distance to the OoI target (m)
+    and the illuminance there (lux), None without samples; the most follower pixels in one of
+    the segment's video frames (None without video)."""
+
+    ooi: str
+    technique: str
+    t_start_s: float
+    t_end_s: float
+    light_angle_error_deg: Mapping[str, float | None]
+    light_distance_m: Mapping[str, float | None]
+    illuminance_lux: Mapping[str, float | None]
+    followers_in_frame_px: int | None
+
+
+@dataclass(frozen=True)
+class FlightSummary:
+    """The flight fields of metrics.json (docs/outputs.md), rounded as written; None where
+    undefined (no samples, non-finite).
+
+    ``collisions`` counts every contact, ``collision_events`` holds the first 20 (time to
+    0.1 ms, distance to 10 µm). Clearances and separations are between collision geoms, m;
+    ``fov_intrusion_s`` is the larger of the frustum test's and the video's intrusion time, s.
+    """
+
+    collisions: int
+    collision_events: tuple[ContactEvent, ...]
+    min_clearance_m: float | None
+    min_clearance_by_uav_m: Mapping[str, float | None]
+    min_separation_m: float | None
+    fov_intrusion_s: float
+    fov_intrusion_frustum_s: float
+    fov_intrusion_video_s: float | None
+    min_frustum_distance_m: Mapping[str, float | None]
+    tracking_rmse_m: float | None
+    heading_rmse_deg: float | None
+    fc_tracking_error_m: TrackingError
+    lighting: tuple[SegmentGeometry, ...]

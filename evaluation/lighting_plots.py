@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from lightcrew.evaluation.ooi_scores import SegmentLighting
+from lightcrew.evaluation.lighting_results import SegmentLighting
 
 
 def _value(x: float | None) -> float:

@@ -17,12 +17,9 @@ from pathlib import Path
 from lightcrew.evaluation.contact_sheet import write_contact_sheet
 from lightcrew.evaluation.lighting_frames import DEFAULT_SETTLE_S, FrameState, scoring_times
 from lightcrew.evaluation.lighting_plots import write_lighting_plot
-from lightcrew.evaluation.ooi_scores import (
-    LightScorer,
-    ScoringSettings,
-    SegmentLighting,
-    dose_by_ooi,
-)
+from lightcrew.evaluation.lighting_results import SegmentLighting
+from lightcrew.evaluation.lighting_scores import dose_by_ooi
+from lightcrew.evaluation.ooi_scores import LightScorer, ScoringSettings
 from lightcrew.mission.loader import Mission
 from lightcrew.sim.scene import SceneInfo
 

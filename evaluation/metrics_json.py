@@ -57,15 +57,18 @@ WALL_CLOCK_FIELDS = (
 """Fields that depend on the machine's speed, not on the mission and seed (dotted = nested)."""
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """``value`` as JSON data: mappings (keys as text) and lists, NaN and infinities as None,
+    tuples as lists, NumPy scalars as Python numbers. The one conversion of metrics.json
+    (:func:`lightcrew.run.results.to_json` and :func:`write_metrics` use it)."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if hasattr(value, "item") and callable(value.item):  # numpy scalars
-        return _jsonable(value.item())
+        return jsonable(value.item())
     return value
 
 
@@ -85,7 +88,7 @@ def validate(metrics: Mapping[str, Any]) -> None:
 
 def write_metrics(path: Path, metrics: Mapping[str, Any]) -> Path:
     """Validate and write ``metrics`` as JSON (NaN/inf as null), atomically; returns ``path``."""
-    document = _jsonable({"schema_version": SCHEMA_VERSION, **metrics})
+    document = jsonable({"schema_version": SCHEMA_VERSION, **metrics})
     validate(document)
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(f".{path.name}.tmp")

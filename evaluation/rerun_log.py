@@ -133,10 +133,10 @@ class RerunLog:
             trail.append(position)
             del trail[:-TRAIL_MAX_POINTS]
             self._log(f"world/trail/{uav.name}", rr.LineStrips3D([np.array(trail)]))
-        for mpc_name, fleet_name in zip(names.mpc, names.fleet, strict=True):
-            if mpc_name in plans:
-                points = np.vstack([plans[mpc_name].start_pose[:3], plans[mpc_name].positions_m])
-                self._log(f"world/plan/{fleet_name}", rr.LineStrips3D([points]))
+        for name in names.fleet:
+            if name in plans:
+                points = np.vstack([plans[name].start_pose[:3], plans[name].positions_m])
+                self._log(f"world/plan/{name}", rr.LineStrips3D([points]))
         series = {
             "clearance_min_m": float(np.min(sample.clearance_m)),
             "separation_m": sample.separation_m,

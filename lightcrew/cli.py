@@ -14,7 +14,15 @@ from lightcrew.errors import LightcrewError
 
 # Each module defines ``register(subparsers)``, which adds its parser and sets ``handler``
 # (a callable taking the parsed namespace and returning the exit status).
-COMMAND_MODULES: tuple[str, ...] = ("info", "validate", "preview", "run", "check", "batch")
+COMMAND_MODULES: tuple[str, ...] = (
+    "info",
+    "validate",
+    "preview",
+    "run",
+    "check",
+    "batch",
+    "report",
+)
 
 BUG_EXIT_CODE = 3
 """Exit status of an unexpected exception (a bug, not a bad input: those exit 2)."""

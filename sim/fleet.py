@@ -4,6 +4,11 @@ Each UAV's names get the prefix ``"<name>/"`` (``leader/base``, ``key/motor1``, 
 The scene keeps its own elements; its keyframes are dropped together with the airframe's (the
 fleet's own state is set by :meth:`Fleet.reset`). The physics rate and integrator are the fleet's:
 ``implicitfast`` at ``physics_hz`` (the gimbal servos' damping wants the implicit integrator).
+
+After compiling, the fleet is the one writer of its UAVs' part of the model and of the forces on
+them: spot and camera optics (:meth:`Fleet.set_optics`), light intensities
+(:attr:`Fleet.lights`), rotor thrust (:meth:`Fleet.scale_rotor_thrust`) and external pushes
+(:meth:`Fleet.add_force`).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from lightcrew.photometry import (
     diffuse_from_candela,
 )
 from lightcrew.sim.airframe import Airframe
+from lightcrew.sim.lights import SpotLights
 
 Variant = Literal["camera", "light"]
 
@@ -121,7 +127,12 @@ class Fleet:
     """A scene with N attached UAVs: the compiled model, its data and one :class:`UavHandle` per
     UAV. :class:`lightcrew.sim.loop.Simulation` steps ``data``; other users may make their own."""
 
-    def __init__(self, model: mujoco.MjModel, uavs: tuple[UavHandle, ...]) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        uavs: tuple[UavHandle, ...],
+        full_scale_lux: float = DEFAULT_FULL_SCALE_LUX,
+    ) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
         self.uavs = uavs
@@ -129,6 +140,14 @@ class Fleet:
         first = min((u.actuator_adr for u in uavs), default=0)
         self.actuator_slice = slice(first, first + len(ACTUATOR_NAMES) * len(uavs))
         """The UAVs' actuators: one contiguous block, UAV after UAV."""
+        lit = [u for u in uavs if u.light_id is not None]
+        self.lights = SpotLights(
+            model,
+            [u.light_id for u in lit],
+            [u.spec.light_intensity_cd for u in lit],
+            full_scale_lux,
+        )
+        """The light UAVs' spotlights (intensity in candela), fleet order."""
 
     @classmethod
     def build(
@@ -170,7 +189,8 @@ class Fleet:
         for key in list(spec.keys):
             spec.delete(key)
         model = spec.compile()
-        return cls(model, tuple(_resolve(model, i, u) for i, u in enumerate(uavs)))
+        handles = tuple(_resolve(model, i, u) for i, u in enumerate(uavs))
+        return cls(model, handles, full_scale_lux)
 
     def uav(self, name: str) -> UavHandle:
         """The handle of the UAV called ``name``; KeyError names the known ones."""
@@ -178,6 +198,27 @@ class Fleet:
             return self._by_name[name]
         except KeyError:
             raise KeyError(f"no UAV {name!r}; the fleet has {sorted(self._by_name)}") from None
+
+    def set_optics(
+        self, spot_cutoff_deg: float, spot_exponent: float, camera_fovy_deg: float
+    ) -> None:
+        """Every spotlight's cone half-angle (deg) and falloff, every camera's vertical FOV."""
+        self.lights.set_optics(spot_cutoff_deg, spot_exponent)
+        for u in self.uavs:
+            if u.camera_id is not None:
+                self.model.cam_fovy[u.camera_id] = camera_fovy_deg
+
+    def scale_rotor_thrust(self, name: str, motor: int, factor: float) -> None:
+        """Scale the thrust gain of rotor ``motor`` (1..4) of UAV ``name`` by ``factor``."""
+        if not 1 <= motor <= len(MOTOR_NAMES):
+            raise ValueError(f"motor must be 1..{len(MOTOR_NAMES)}, got {motor}")
+        self.model.actuator_gainprm[self.uav(name).actuator_adr + motor - 1, 0] *= factor
+
+    def add_force(self, name: str, force_n, data: mujoco.MjData | None = None) -> None:
+        """Add a world force (3,) N on UAV ``name``'s body in ``data`` (default: :attr:`data`),
+        held until taken off again (``add_force(name, -force_n)``)."""
+        data = self.data if data is None else data
+        data.xfrc_applied[self.uav(name).body_id, :3] += force_n
 
     def reset(self, data: mujoco.MjData | None = None, airborne: bool = True) -> None:
         """Start state of ``data`` (default: :attr:`data`): every UAV at its spec's pose, at rest,

@@ -78,3 +78,15 @@ class Gimbal:
             self.joint_yaw += (math.atan2(by, bx) - self.joint_yaw + pi) % tau - pi
         self.joint_pitch = max(self.pitch_min, min(self.pitch_max, math.atan2(bz, h)))
         return self.joint_yaw, self.joint_pitch
+
+
+def gimbal_world_yaw(quaternion: Quat, joint_yaw_rad: float, joint_pitch_rad: float) -> float:
+    """World heading of the optical axis, rad, from the UAV's attitude (body FLU to world ENU,
+    (w, x, y, z)) and the gimbal's joint angles (yaw, then pitch; the axis is the body x axis
+    at zero joints)."""
+    w, x, y, z = quaternion
+    jy, jp = joint_yaw_rad, joint_pitch_rad
+    dx, dy, dz = math.cos(jp) * math.cos(jy), math.cos(jp) * math.sin(jy), math.sin(jp)
+    wx = (1 - 2 * (y * y + z * z)) * dx + 2 * (x * y - w * z) * dy + 2 * (x * z + w * y) * dz
+    wy = 2 * (x * y + w * z) * dx + (1 - 2 * (x * x + z * z)) * dy + 2 * (y * z - w * x) * dz
+    return math.atan2(wy, wx)

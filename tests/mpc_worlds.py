@@ -9,11 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from lightcrew.controllers.formation_mpc import (
+    FormationMPC,
+    FormationSetup,
+    SolverSetup,
+    advance_states,
+)
 from lightcrew.controllers.obstacle_map import ConvexObstacle, ObstacleMap
 from lightcrew.controllers.params import MPCParams
 from lightcrew.controllers.plans import UAVState
 from lightcrew.controllers.reference import LightingSegment, MissionReference
-from lightcrew.controllers.step import FormationMPC, advance_states
 
 TEAM_SLOTS = 2
 PILLAR_CENTRE_M = np.array([10.0, 0.0, 3.0])
@@ -46,7 +51,11 @@ def segment(t0: float, t1: float, target, normal, technique="three_point", dista
 
 def make_mpc(reference: MissionReference, roles=("key", "fill"), backend="fast", **params):
     return FormationMPC(
-        MPCParams(**params), WORLD, reference, roles, backend=backend, team_slots=TEAM_SLOTS
+        MPCParams(**params),
+        WORLD,
+        reference,
+        FormationSetup(follower_roles=roles),
+        SolverSetup(backend=backend, team_slots=TEAM_SLOTS),
     )
 
 

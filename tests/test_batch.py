@@ -191,6 +191,7 @@ def test_flatten_and_summary_are_generic():
 
 
 # -- flights -------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_local_batch_writes_rows_summary_and_plots(local_batch):
     spec, result = local_batch
     out = result.out_dir
@@ -210,6 +211,7 @@ def test_local_batch_writes_rows_summary_and_plots(local_batch):
     assert not list((out / "runs").glob(".tmp-*"))
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_same_results(local_batch, tmp_path):
     spec, local = local_batch
     result = run_batch(spec, tmp_path / "ray", workers=2, backend="ray", progress=False)
@@ -221,6 +223,7 @@ def test_ray_backend_gives_the_same_results(local_batch, tmp_path):
     assert list(ray_table.columns) == list(local_table.columns)
 
 
+@pytest.mark.slow
 def test_any_row_rerun_alone_gives_the_same_metrics(local_batch, tmp_path):
     spec, local = local_batch
     task = spec.task("ci_short-s1-ffill_stop-pdefault")
@@ -230,6 +233,7 @@ def test_any_row_rerun_alone_gives_the_same_metrics(local_batch, tmp_path):
     assert main(["batch", str(spec.file), "--list"]) == 0
 
 
+@pytest.mark.slow
 def test_interrupted_batch_resumes_without_recomputing(tmp_path):
     spec = load_batch_spec(_write(tmp_path, SPEC_4))
     out = tmp_path / "out"
@@ -260,6 +264,7 @@ def spec_ids(spec) -> list[str]:
     return [t.run_id for t in spec.tasks]
 
 
+@pytest.mark.slow
 def test_failing_run_is_recorded_while_the_others_complete(tmp_path):
     text = f"""
 [batch]

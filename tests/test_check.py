@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import pytest
 
@@ -10,9 +11,10 @@ from lightcrew.cli import main
 from lightcrew.commands.check import COLUMNS, format_table, verdict
 
 
-def _metrics(**overrides):
-    base = {"completed": True, "exit_status": "completed", "collisions": 0, "fov_intrusion_s": 0.0}
-    return {**base, **overrides}
+def _metrics(completed=True, exit_status="completed", collisions=0, fov_intrusion_s=0.0):
+    """The fields of a RunMetrics the verdict reads."""
+    flight = SimpleNamespace(collisions=collisions, fov_intrusion_s=fov_intrusion_s)
+    return SimpleNamespace(completed=completed, exit_status=exit_status, flight=flight)
 
 
 def test_verdict_fails_on_collision_intrusion_or_abort():
@@ -41,6 +43,7 @@ def test_check_rejects_bad_seeds(capsys):
     assert "--seeds" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_check_exits_non_zero_when_a_run_does_not_complete(tmp_path, capsys):
     # A 10 ms wall-clock budget cannot fly ci_short: the run times out and check fails.
     from lightcrew.paths import scenes_dir

@@ -20,9 +20,11 @@ from lightcrew.controllers.crew import (
     aligned,
     expected_position,
 )
+from lightcrew.controllers.crew_policy import BRAKE_AFTER_FAILURES, takeover_roles
+from lightcrew.controllers.crew_status import CrewStatus, uav_names
+from lightcrew.controllers.formation_mpc import advance_states
 from lightcrew.controllers.plans import UAVState, hover_plan
 from lightcrew.controllers.reference import MissionReference
-from lightcrew.controllers.step import BRAKE_AFTER_FAILURES, advance_states
 from lightcrew.errors import MissionError
 from lightcrew.mission.fault_schema import FaultSpecError, parse_fault_spec
 from lightcrew.mission.loader import load_mission
@@ -75,7 +77,7 @@ def _plan(name: str, t: float, x: float = 0.0, speed: float = 0.0):
 
 
 def test_exchange_loses_and_delays_one_senders_plans() -> None:
-    exchange = PlanExchange(("leader", "follower_1"), np.random.default_rng(0))
+    exchange = PlanExchange(("leader", "key"), np.random.default_rng(0))
     exchange.publish(_plan("leader", 0.0), 0.0)
     exchange.set_link_fault("leader", LinkFault(0.5, 2.0, probability=1.0))
     assert not exchange.publish(_plan("leader", 0.5), 0.5)
@@ -101,22 +103,45 @@ def test_stale_plan_is_aligned_in_time() -> None:
         np.testing.assert_allclose(expected_position(plan, t), expected, atol=1e-12)
 
 
+def test_crew_status_names_the_crew_once_and_says_who_flies_which_role() -> None:
+    assert uav_names(("key", "fill")) == ("leader", "key", "fill")
+    assert uav_names(("key", "fill", "key")) == ("leader", "key", "fill", "key_2")
+    crew = CrewStatus(("key", "fill", "back"))
+    assert crew.followers == ("key", "fill", "back") and crew.flown_roles() == crew.base_roles
+    crew.halt("key", 1.0, "test")
+    crew.lose("back", 1.5, "plan_timeout", "silent")
+    assert crew.set_roles(takeover_roles(crew), 1.5)
+    assert crew.roles == ("key", "key", "back") and crew.flown_roles() == (None, "key", None)
+    assert not crew.resume("fill", 2.0)  # not halted: nothing changes
+    assert crew.resume("key", 2.0) and crew.halted == {}
+    assert takeover_roles(crew) == crew.base_roles
+    kinds = [(e.uav, e.kind) for e in crew.events]
+    assert kinds == [
+        ("key", "mpc_halted"),
+        ("back", "lost_plan_timeout"),
+        ("fill", "role_change"),
+        ("key", "mpc_resumed"),
+    ]
+
+
 def test_monitor_loses_a_silent_member_and_one_off_its_plan_then_rejoins() -> None:
-    names = ("leader", "follower_1")
+    crew = CrewStatus(("key",))
+    names = crew.names
+    assert names == ("leader", "key")
     exchange = PlanExchange(names, np.random.default_rng(0))
-    monitor = CrewMonitor(names, 0.5, 8, 0.5)
+    monitor = CrewMonitor(crew, 0.5, 8, 0.5)
     here = {n: UAVState(np.array([0.0, 0.0, 2.0]), 0.0, 0.0) for n in names}
     for t in (0.0, 0.5):
         exchange.publish(_plan("leader", t), t)
-        exchange.publish(_plan("follower_1", t), t)
+        exchange.publish(_plan("key", t), t)
         monitor.team_view(exchange, t, here)
     assert monitor.lost == {}
-    # follower_1 falls silent; the leader flies on.
+    # the key light falls silent; the leader flies on.
     for t in (1.0, 1.5, 2.0):
         exchange.publish(_plan("leader", t), t)
         view = monitor.team_view(exchange, t, here)
-    assert monitor.lost == {"follower_1": "plan_timeout"}
-    np.testing.assert_allclose(view["follower_1"].positions_m, np.tile([0.0, 0.0, 2.0], (8, 1)))
+    assert monitor.lost == {"key": "plan_timeout"} and crew.lost is monitor.lost
+    np.testing.assert_allclose(view["key"].positions_m, np.tile([0.0, 0.0, 2.0], (8, 1)))
     # The leader is seen 1 m from its own (hover) plan: off plan.
     away = {**here, "leader": UAVState(np.array([1.0, 0.0, 2.0]), 0.0, 0.0)}
     exchange.publish(_plan("leader", 2.5), 2.5)
@@ -127,7 +152,7 @@ def test_monitor_loses_a_silent_member_and_one_off_its_plan_then_rejoins() -> No
     assert "leader" not in monitor.lost
     kinds = [(e.uav, e.kind) for e in monitor.events]
     assert kinds == [
-        ("follower_1", "lost_plan_timeout"),
+        ("key", "lost_plan_timeout"),
         ("leader", "lost_off_plan"),
         ("leader", "rejoined"),
     ]
@@ -151,13 +176,13 @@ def _fly_with_halted(mpc, states, steps, halted=()):
     t = 0.0
     mpc.reset(t, states)
     for name in halted:
-        mpc.halt(name, t, "test")
+        mpc.crew.halt(name, t, "test")
     results = []
     for _ in range(steps):
         result = mpc.step(t, states)
         results.append(result)
         moved = advance_states(result.plans, mpc.params.applied_steps)
-        states = {n: states[n] if n in mpc.halted else moved[n] for n in states}
+        states = {n: states[n] if n in mpc.crew.halted else moved[n] for n in states}
         t += mpc.params.control_period_s
         results[-1] = (result, states)
     return results
@@ -168,19 +193,19 @@ def test_leader_flies_around_a_stopped_follower_on_its_path() -> None:
     mpc = make_mpc(_lane_reference(), v_max_m_s=1.5)
     start = {
         "leader": state(40.0, LANE_Y_M, 3.0),
-        "follower_1": state(38.0, LANE_Y_M + 2.5, 3.0),
-        "follower_2": state(47.0, LANE_Y_M, 3.0),  # stopped dead on the expert path
+        "key": state(38.0, LANE_Y_M + 2.5, 3.0),
+        "fill": state(47.0, LANE_Y_M, 3.0),  # stopped dead on the expert path
     }
-    flown = _fly_with_halted(mpc, start, 40, halted=("follower_2",))
-    stopped = start["follower_2"].position_m
+    flown = _fly_with_halted(mpc, start, 40, halted=("fill",))
+    stopped = start["fill"].position_m
     r_a = mpc.params.r_a_m
     for result, _ in flown:
-        for name in ("leader", "follower_1"):
+        for name in ("leader", "key"):
             gap = np.linalg.norm(result.plans[name].positions_m - stopped, axis=1).min()
             assert gap >= r_a - 1e-3, (result.time_s, name, gap)
     _, final = flown[-1]
     assert final["leader"].position_m[0] > 52.0  # it got past
-    lost = [e for e in mpc.events if e.uav == "follower_2" and e.kind.startswith("lost_")]
+    lost = [e for e in mpc.events if e.uav == "fill" and e.kind.startswith("lost_")]
     assert lost and lost[0].t_s <= mpc.monitor.plan_timeout_s + mpc.params.control_period_s
 
 
@@ -189,13 +214,14 @@ def test_fill_takes_the_key_light_when_the_key_is_lost() -> None:
     mpc = make_mpc(_lane_reference())
     start = {
         "leader": state(40.0, LANE_Y_M, 3.0, heading=0.0, gimbal=math.pi / 2),
-        "follower_1": state(37.0, LANE_Y_M - 2.0, 3.0),
-        "follower_2": state(37.0, LANE_Y_M + 2.0, 3.0),
+        "key": state(37.0, LANE_Y_M - 2.0, 3.0),
+        "fill": state(37.0, LANE_Y_M + 2.0, 3.0),
     }
-    _fly_with_halted(mpc, start, 6, halted=("follower_1",))
-    assert mpc.roles == ("key", "key")
+    _fly_with_halted(mpc, start, 6, halted=("key",))
+    assert mpc.crew.roles == ("key", "key")
+    assert mpc.crew.flown_roles() == (None, "key")
     (change,) = [e for e in mpc.events if e.kind == "role_change"]
-    assert change.uav == "follower_2" and change.detail == "fill → key"
+    assert change.uav == "fill" and change.detail == "fill → key"
     plan = mpc.plans["leader"]
     np.testing.assert_allclose(
         mpc.desired_positions(1, plan),
@@ -208,8 +234,8 @@ def test_failed_solves_keep_the_shifted_plan_then_brake_to_hover() -> None:
     mpc = make_mpc(_lane_reference(), v_max_m_s=1.5)
     start = {
         "leader": state(40.0, LANE_Y_M, 3.0),
-        "follower_1": state(38.0, LANE_Y_M - 2.5, 3.0),
-        "follower_2": state(38.0, LANE_Y_M + 2.5, 3.0),
+        "key": state(38.0, LANE_Y_M - 2.5, 3.0),
+        "fill": state(38.0, LANE_Y_M + 2.5, 3.0),
     }
     states, t = dict(start), 0.0
     mpc.reset(t, states)
@@ -238,45 +264,45 @@ def _positions(out, name: str) -> pd.DataFrame:
 
 
 def _kinds(metrics, uav=None):
-    return [e["kind"] for e in metrics["events"] if uav is None or e["uav"] == uav]
+    return [e.kind for e in metrics.events if uav is None or e.uav == uav]
 
 
 @pytest.mark.slow
 def test_stopped_follower_is_detected_and_avoided_in_closed_loop(tmp_path) -> None:
     config = RunConfig(out_dir=tmp_path, progress=False, scoring=False, video=None)
     m = run_mission(CI_SHORT, config, ["follower_stop:fill@20"]).metrics
-    assert m["exit_status"] == "completed" and m["collisions"] == 0
-    assert m["fov_intrusion_s"] == 0.0
-    assert m["faults"]["injected"] == 1
-    detected = [e for e in m["events"] if e["uav"] == "fill" and e["kind"].startswith("lost_")]
-    assert detected and 20.0 < detected[0]["t"] <= 21.5 + 1e-6
+    assert m.exit_status == "completed" and m.flight.collisions == 0
+    assert m.flight.fov_intrusion_s == 0.0
+    assert m.faults.injected == 1
+    detected = [e for e in m.events if e.uav == "fill" and e.kind.startswith("lost_")]
+    assert detected and 20.0 < detected[0].t_s <= 21.5 + 1e-6
     fill = _positions(tmp_path, "fill")
-    after = fill.t_s >= detected[0]["t"]
+    after = fill.t_s >= detected[0].t_s
     stopped = fill.loc[after, ["x_m", "y_m", "z_m"]].to_numpy()
     assert np.ptp(stopped, axis=0).max() < 0.3  # it hovers where it stopped
     for name in ("leader", "key"):
         other = _positions(tmp_path, name).loc[after, ["x_m", "y_m", "z_m"]].to_numpy()
-        assert np.linalg.norm(other - stopped, axis=1).min() >= m["r_a_m"] - 0.1
-    assert m["lighting"][-1]["shot_lost"] is True  # the fill light is gone for the pulpit
+        assert np.linalg.norm(other - stopped, axis=1).min() >= m.r_a_m - 0.1
+    assert m.lighting[-1].shot_lost is True  # the fill light is gone for the pulpit
 
 
 @pytest.mark.slow
 def test_setpoint_loss_fails_safe_lands_and_touches_down_without_collision(tmp_path) -> None:
     config = RunConfig(out_dir=tmp_path, progress=False, scoring=False, video=None)
     m = run_mission(CI_SHORT, config, ["setpoint_loss:key@10"]).metrics
-    assert m["exit_status"] == "completed" and m["collisions"] == 0
+    assert m.exit_status == "completed" and m.flight.collisions == 0
     key = _kinds(m, "key")
     for kind in ("fault_setpoint_loss", "fc_failsafe", "fc_landed", "touchdown"):
         assert kind in key, key
     assert any(k.startswith("lost_") for k in key)
-    assert m["min_separation_m"] > 0.2
+    assert m.flight.min_separation_m > 0.2
 
 
 @pytest.mark.slow
 def test_land_and_drop_out_touch_down_and_the_leader_flies_on(tmp_path) -> None:
     config = RunConfig(out_dir=tmp_path, progress=False, scoring=False, video=None, duration_s=30.0)
     m = run_mission(CI_SHORT, config, ["land:key@8", "drop_out:fill@10"]).metrics
-    assert m["exit_status"] == "completed" and m["collisions"] == 0, m["exit_reason"]
+    assert m.exit_status == "completed" and m.flight.collisions == 0, m.exit_reason
     key, fill = _kinds(m, "key"), _kinds(m, "fill")
     assert {"mpc_halted", "touchdown", "fc_landed"} <= set(key), key
     assert {"mpc_halted", "fc_failsafe", "touchdown", "fc_landed"} <= set(fill), fill
@@ -290,11 +316,11 @@ def test_plan_dropout_follower_still_avoids_the_leader(tmp_path) -> None:
     config = RunConfig(out_dir=tmp_path, progress=False, scoring=False, video=None, duration_s=30.0)
     faults = ["plan_drop:leader@5,duration_s=20", "plan_drop:key@5,duration_s=20,latency_s=0.4"]
     m = run_mission(CI_SHORT, config, faults).metrics
-    assert m["exit_status"] == "completed" and m["collisions"] == 0
+    assert m.exit_status == "completed" and m.flight.collisions == 0
     assert "lost_plan_timeout" in _kinds(m, "leader")
     leader = _positions(tmp_path, "leader")[["x_m", "y_m", "z_m"]].to_numpy()
     key = _positions(tmp_path, "key")[["x_m", "y_m", "z_m"]].to_numpy()
-    assert np.linalg.norm(leader - key, axis=1).min() >= m["r_a_m"] - 0.2
+    assert np.linalg.norm(leader - key, axis=1).min() >= m.r_a_m - 0.2
 
 
 @pytest.mark.slow
@@ -316,8 +342,8 @@ def test_gust_weak_motor_noise_and_solver_failure_end_safely_and_deterministical
         )  # fmt: skip
         runs.append(run_mission(CI_SHORT, config, faults).metrics)
     for m in runs:
-        assert m["exit_status"] == "completed" and m["collisions"] == 0, m["exit_reason"]
-        assert m["faults"]["injected"] == 5
+        assert m.exit_status == "completed" and m.flight.collisions == 0, m.exit_reason
+        assert m.faults.injected == 5
         assert {"brake", "map_changed", "fault_gust_end"} <= set(_kinds(m))
     same_a, same_b = (_positions(tmp_path / f, "leader") for f in ("a", "b"))
     pd.testing.assert_frame_equal(same_a, same_b)
@@ -329,7 +355,7 @@ def test_gust_weak_motor_noise_and_solver_failure_end_safely_and_deterministical
 def test_follower_failure_mission_completes_and_records_the_detection(tmp_path) -> None:
     config = RunConfig(out_dir=tmp_path, progress=False, scoring=False, video=None)
     m = run_mission(FOLLOWER_FAILURE, config).metrics
-    assert m["exit_status"] == "completed" and m["collisions"] == 0, m["exit_reason"]
-    assert m["fov_intrusion_s"] == 0.0
-    detected = [e for e in m["events"] if e["uav"] == "fill" and e["kind"].startswith("lost_")]
-    assert detected and 120.0 < detected[0]["t"] <= 121.5 + 1e-6
+    assert m.exit_status == "completed" and m.flight.collisions == 0, m.exit_reason
+    assert m.flight.fov_intrusion_s == 0.0
+    detected = [e for e in m.events if e.uav == "fill" and e.kind.startswith("lost_")]
+    assert detected and 120.0 < detected[0].t_s <= 121.5 + 1e-6

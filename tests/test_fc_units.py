@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_tiers import examples
 
 from lightcrew.sim.attitude import (
     attitude_from_body_z,
@@ -133,7 +134,7 @@ def test_attitude_rates_vanish_at_the_setpoint(q) -> None:
     )
 
 
-@settings(max_examples=200)
+@settings(max_examples=examples(200))
 @given(unit_quats, unit_quats)
 def test_attitude_rates_turn_towards_the_setpoint(q, qd) -> None:
     """Small steps along the commanded rates shrink the attitude error (yaw weight 1)."""

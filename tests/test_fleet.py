@@ -95,6 +95,33 @@ def test_start_pose_lights_and_physics_settings(fleet: Fleet) -> None:
     assert data.ncon == 0
 
 
+def test_the_fleet_writes_optics_lights_thrust_and_forces() -> None:
+    """After the build every write to the model goes through the fleet (its own fleet here: the
+    module fixture stays untouched)."""
+    fleet = Fleet.build(SPECS)
+    model, key, fill = fleet.model, fleet.uav("key"), fleet.uav("fill")
+    fleet.set_optics(30.0, 12.0, 50.0)
+    assert model.light_cutoff[[key.light_id, fill.light_id]] == pytest.approx([30.0, 30.0])
+    assert model.light_exponent[[key.light_id, fill.light_id]] == pytest.approx([12.0, 12.0])
+    assert model.cam_fovy[fleet.uav("leader").camera_id] == pytest.approx(50.0)
+    # Intensities in candela; the specular scales with the share of each light's maximum.
+    specular = model.light_specular[fill.light_id].copy()
+    fleet.lights.set_intensity_cd([fill.light_id, key.light_id], np.array([1250.0, 600.0]))
+    assert fleet.lights.intensity_cd(fill.light_id) == pytest.approx(1250.0)
+    assert fleet.lights.intensity_cd(key.light_id) == pytest.approx(600.0)
+    assert model.light_specular[fill.light_id] == pytest.approx(specular * 0.5)
+    gain = model.actuator_gainprm[key.actuator_adr + 1, 0]
+    fleet.scale_rotor_thrust("key", 2, 0.7)
+    assert model.actuator_gainprm[key.actuator_adr + 1, 0] == pytest.approx(0.7 * gain)
+    with pytest.raises(ValueError, match="motor"):
+        fleet.scale_rotor_thrust("key", 5, 0.7)
+    force = np.array([0.0, 4.0, 0.0])
+    fleet.add_force("fill", force)
+    assert fleet.data.xfrc_applied[fill.body_id, :3] == pytest.approx(force)
+    fleet.add_force("fill", -force)
+    assert not fleet.data.xfrc_applied.any()
+
+
 def test_airframe_constants_from_the_model(fleet: Fleet) -> None:
     a = fleet.uav("leader").airframe
     assert a.mass_kg == pytest.approx(2.264)

@@ -98,22 +98,22 @@ def test_summary_counts_intrusions_and_per_segment_lighting():
     for k, view in enumerate([1.0, -0.1, 0.0, 0.5]):
         metrics.add(_sample(0.1 * k, {"key": view}, clearance=(2.0 - 0.1 * k, 3.0)))
     summary = metrics.summary()
-    assert summary["fov_intrusion_s"] == pytest.approx(0.2)  # -0.1 and 0.0 touch the view
-    assert summary["min_clearance_m"] == pytest.approx(1.7)
-    assert summary["min_clearance_by_uav_m"] == {"leader": pytest.approx(1.7), "key": 3.0}
-    assert summary["tracking_rmse_m"] == pytest.approx(1.0)
-    first, second = summary["lighting"]
-    assert first["light_angle_error_deg"]["key"] == pytest.approx(5.0)
-    assert first["followers_in_frame_px"] is None
-    assert second["light_distance_m"]["key"] is None  # no sample in the second segment
+    assert summary.fov_intrusion_s == pytest.approx(0.2)  # -0.1 and 0.0 touch the view
+    assert summary.min_clearance_m == pytest.approx(1.7)
+    assert summary.min_clearance_by_uav_m == {"leader": pytest.approx(1.7), "key": 3.0}
+    assert summary.tracking_rmse_m == pytest.approx(1.0)
+    first, second = summary.lighting
+    assert first.light_angle_error_deg["key"] == pytest.approx(5.0)
+    assert first.followers_in_frame_px is None
+    assert second.light_distance_m["key"] is None  # no sample in the second segment
     metrics.video_frame_period_s = 0.5
     metrics.add_frame(0.0, 0, 0)
     metrics.add_frame(0.5, 0, 12)
     metrics.add_frame(1.0, 0, 30)
     summary = metrics.summary()
-    assert summary["fov_intrusion_video_s"] == pytest.approx(1.0)
-    assert summary["fov_intrusion_s"] == pytest.approx(1.0)  # the larger of the two
-    assert summary["lighting"][0]["followers_in_frame_px"] == 30
+    assert summary.fov_intrusion_video_s == pytest.approx(1.0)
+    assert summary.fov_intrusion_s == pytest.approx(1.0)  # the larger of the two
+    assert summary.lighting[0].followers_in_frame_px == 30
 
 
 @pytest.fixture(scope="module")

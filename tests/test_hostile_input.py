@@ -24,6 +24,7 @@ from typing import Any
 import pytest
 from hypothesis import HealthCheck, currently_in_test_context, event, given, settings
 from hypothesis import strategies as st
+from hypothesis_tiers import examples
 
 from lightcrew import cli
 from lightcrew.mission import loader as mission_module
@@ -213,7 +214,7 @@ def mutated_missions(draw: st.DrawFn) -> dict[str, Any]:
     return table
 
 
-@settings(COMMON, max_examples=150)
+@settings(COMMON, max_examples=examples(150))
 @given(table=mutated_missions())
 def test_mutated_missions_give_clear_errors(
     table: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str], cached_scene: None
@@ -235,7 +236,7 @@ EXTREME_NUMBERS = st.sampled_from(
 )
 
 
-@settings(COMMON, max_examples=100)
+@settings(COMMON, max_examples=examples(100))
 @given(
     section=st.sampled_from(sorted(MISSION_FIELDS)),
     data=st.data(),
@@ -258,7 +259,7 @@ def test_extreme_numbers_in_every_section(
     assert_clear_outcome(rc, err, "validate")
 
 
-@settings(COMMON, max_examples=80)
+@settings(COMMON, max_examples=examples(80))
 @given(
     where=st.sampled_from(["path", "segment"]),
     index=st.integers(0, 5),
@@ -283,7 +284,7 @@ def test_hostile_waypoint_and_segment_fields(
     assert_clear_outcome(rc, err, "validate")
 
 
-@settings(COMMON, max_examples=150)
+@settings(COMMON, max_examples=examples(150))
 @given(data=st.data())
 def test_truncated_and_corrupted_text(
     data: st.DataObject, tmp_path: Path, capsys: pytest.CaptureFixture[str], cached_scene: None
@@ -338,7 +339,7 @@ def _scene_refs(tmp: Path) -> list[str]:
     ]
 
 
-@settings(COMMON, max_examples=40)
+@settings(COMMON, max_examples=examples(40))
 @given(choice=st.integers(0, 18), name=st.text(max_size=40))
 def test_bad_scene_references(
     choice: int, name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], cached_scene: None
@@ -379,7 +380,7 @@ NUMBER_ARGS = st.sampled_from(
 )
 
 
-@settings(COMMON, max_examples=100)
+@settings(COMMON, max_examples=examples(100))
 @given(
     command=st.sampled_from(["validate", "run", "check", "preview", "batch"]),
     mission=st.integers(0, 9),
@@ -477,7 +478,7 @@ def fault_specs(draw) -> str:
     return text
 
 
-@settings(COMMON, max_examples=150)
+@settings(COMMON, max_examples=examples(150))
 @given(spec=fault_specs())
 def test_fault_specs_give_clear_errors(spec: str, cached_scene: None) -> None:
     from lightcrew.errors import MissionError

@@ -23,6 +23,7 @@ from lightcrew.evaluation.lighting_frames import frame_state_from_data
 from lightcrew.evaluation.photometric_model import unoccluded_illuminance_lux
 from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import scenes_dir
+from lightcrew.sim.lights import SpotLights
 
 DATA = Path(__file__).parent / "data"
 MAX_CD = 2500.0
@@ -118,15 +119,15 @@ def test_dimmer_sets_each_light_for_its_planned_lux(tmp_path: Path) -> None:
     200 / (0.5 / 4) = 1600 cd (the statue is boxes and a sphere: metered at the target)."""
     mission, scene, model, data, ids, cam = _tiny(tmp_path)
     assert mission.formation.intensity_cd == MAX_CD and mission.formation.dimming
-    dimmer = LightDimmer(model, mission, scene, ("key", "fill"), ids, cam)
-    settings = dimmer.update(model, data, 5.0)  # segment 0: the statue
+    dimmer = LightDimmer(SpotLights(model, ids, MAX_CD), mission, scene, ("key", "fill"), cam)
+    settings = dimmer.update(data, 5.0)  # segment 0: the statue
     assert [s.intensity_cd for s in settings] == pytest.approx([1600.0, 1600.0])
     assert [s.planned_lux for s in settings] == pytest.approx([400.0, 200.0])
     assert [s.expected_lux for s in settings] == pytest.approx([400.0, 200.0])
     assert not any(s.limited for s in settings)
     assert model.light_diffuse[ids] == pytest.approx(np.full((2, 3), 1600.0 / FULL_SCALE_LUX))
     assert model.light_specular[ids] == pytest.approx(np.full((2, 3), 0.3 * 1600 / MAX_CD))
-    assert dimmer.intensity_cd(model, "fill") == pytest.approx(1600.0)
+    assert dimmer.intensity_cd("fill") == pytest.approx(1600.0)
     # The scorer reads the intensity set, and its photometric model gives the planned lux.
     state = frame_state_from_data(model, data, 5.0, cam, [("key", ids[0], 0), ("fill", ids[1], 0)])
     ooi = scene.ooi("statue")
@@ -143,8 +144,8 @@ def test_dimmer_dims_all_when_the_key_is_too_far(tmp_path: Path) -> None:
     target = scene.ooi("statue").target_m
     model.light_pos[ids[0]] = np.add(target, (4.0, 0.0, 0.0))  # 4 m: 400 lux needs 6400 cd
     mujoco.mj_forward(model, data)
-    dimmer = LightDimmer(model, mission, scene, ("key", "fill"), ids, cam)
-    key, fill = dimmer.update(model, data, 5.0)
+    dimmer = LightDimmer(SpotLights(model, ids, MAX_CD), mission, scene, ("key", "fill"), cam)
+    key, fill = dimmer.update(data, 5.0)
     assert (key.intensity_cd, fill.intensity_cd) == pytest.approx((2500.0, 625.0))
     assert key.limited and fill.limited and key.required_cd == pytest.approx(6400.0)
     assert key.expected_lux / fill.expected_lux == pytest.approx(2.0)
@@ -153,9 +154,8 @@ def test_dimmer_dims_all_when_the_key_is_too_far(tmp_path: Path) -> None:
 def test_dimming_off_leaves_the_lights_alone(tmp_path: Path) -> None:
     mission, scene, model, data, ids, cam = _tiny(tmp_path, dimming=False)
     before = model.light_diffuse.copy()
-    assert (
-        LightDimmer(model, mission, scene, ("key", "fill"), ids, cam).update(model, data, 5.0) == ()
-    )
+    dimmer = LightDimmer(SpotLights(model, ids, MAX_CD), mission, scene, ("key", "fill"), cam)
+    assert dimmer.update(data, 5.0) == ()
     assert np.array_equal(model.light_diffuse, before)
 
 

@@ -22,9 +22,9 @@ from mpc_worlds import (
 )
 
 from lightcrew.controllers.arc_model import wrap_angle
+from lightcrew.controllers.formation_mpc import FormationMPC, FormationSetup, SolverSetup
 from lightcrew.controllers.params import MPCParams
 from lightcrew.controllers.reference import MissionReference
-from lightcrew.controllers.step import FormationMPC
 from lightcrew.controllers.view_pyramid import half_angles_rad, signed_distance
 
 HALF_H, HALF_V = half_angles_rad(90.0, 4.0 / 3.0)
@@ -54,6 +54,7 @@ def _signed_angle_deg(camera, target, light):
     return math.degrees(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b))
 
 
+@pytest.mark.slow
 def test_leader_dodges_an_obstacle_on_the_ooi_side_and_rejoins():
     ooi = np.array([10.0, 5.0, 2.0])
     reference = MissionReference(
@@ -76,6 +77,7 @@ def test_leader_dodges_an_obstacle_on_the_ooi_side_and_rejoins():
     assert np.linalg.norm(path[-1] - equilibrium) < 0.1
 
 
+@pytest.mark.slow
 def test_fast_backend_matches_ipopt_along_the_dodge():
     reference = MissionReference(
         np.array([0.0, 40.0]),
@@ -83,7 +85,7 @@ def test_fast_backend_matches_ipopt_along_the_dodge():
         (segment(0, 60, [10.0, 5.0, 2.0], [0, -1, 0]),),
     )
     mpc = make_mpc(reference, roles=())
-    solver = mpc._leader
+    solver = mpc.solvers.leader
     states = {"leader": state(4, 0, 1.5)}
     mpc.reset(0.0, states)
     worst = 0.0
@@ -102,8 +104,9 @@ def test_fast_backend_matches_ipopt_along_the_dodge():
     assert worst <= 0.01
 
 
+@pytest.mark.slow
 def test_fast_follower_solves_stay_near_the_ipopt_optimum():
-    """The followers' looser stopping tolerance (step.FOLLOWER_TOLERANCE) costs little: every
+    """The followers' looser stopping tolerance (mpc_setup.FOLLOWER_TOLERANCE) costs little: every
     follower position solve of a formation flight with a moving leader against IPOPT."""
     reference = MissionReference(
         np.array([0.0, 30.0]),
@@ -111,8 +114,8 @@ def test_fast_follower_solves_stay_near_the_ipopt_optimum():
         (segment(0, 60, [50.0, 6.0, 2.0], [0, -1, 0]),),
     )
     mpc = make_mpc(reference)
-    states = {"leader": state(44, 0, 1.5), "follower_1": state(41, -2, 1.5),
-              "follower_2": state(47, -2.5, 1.5)}  # fmt: skip
+    states = {"leader": state(44, 0, 1.5), "key": state(41, -2, 1.5),
+              "fill": state(47, -2.5, 1.5)}  # fmt: skip
     mpc.solve_log = []
     fly(mpc, states, 40)
     excess = []
@@ -135,6 +138,7 @@ def test_fast_follower_solves_stay_near_the_ipopt_optimum():
     assert np.percentile(excess, 95) <= 0.002 and max(excess) <= 0.03, sorted(excess)[-5:]
 
 
+@pytest.mark.slow
 def test_follower_crossing_the_camera_view_goes_around_the_pyramid():
     class ScriptedCrossing(FormationMPC):
         """The follower's target slides left to right through the view, 1 m above the camera."""
@@ -149,12 +153,14 @@ def test_follower_crossing_the_camera_view_goes_around_the_pyramid():
     )
     # The real FOV (no pointing margin): the pyramid this test measures against.
     params = MPCParams(view_margin_deg=0.0)
-    mpc = ScriptedCrossing(params, WORLD, reference, ("key",), team_slots=TEAM_SLOTS)
+    mpc = ScriptedCrossing(
+        params, WORLD, reference, FormationSetup(("key",)), SolverSetup(team_slots=TEAM_SLOTS)
+    )
     states = {"leader": state(40, 0, 1.5, math.pi / 2, math.pi / 2),
-              "follower_1": state(36, 3, 2.5)}  # fmt: skip
+              "key": state(36, 3, 2.5)}  # fmt: skip
     results = fly(mpc, states, 100)
     _assert_every_plan_feasible(results)
-    follower = _positions(results, "follower_1")
+    follower = _positions(results, "key")
     s = [
         signed_distance(f, r.plans["leader"].start_pose[:3], r.plans["leader"].start_gimbal_yaw_rad,
                         r.plans["leader"].gimbal_pitch_rad[0], HALF_H, HALF_V)
@@ -165,6 +171,7 @@ def test_follower_crossing_the_camera_view_goes_around_the_pyramid():
     np.testing.assert_allclose(follower[-1], [44.0, 3.0, 2.5], atol=0.3)
 
 
+@pytest.mark.slow
 def test_followers_settle_at_their_lighting_angles():
     target = np.array([60.0, 3.0, 1.5])
     reference = MissionReference(
@@ -177,14 +184,14 @@ def test_followers_settle_at_their_lighting_angles():
     # pointing margin of the pyramid (view_margin_deg, 4°: -82° here).
     mpc = make_mpc(reference, roles=("key", "fill"), d_a_m=0.3, d_s_m=1.0, view_margin_deg=0.0)
     states = {"leader": state(60, 0.5, 1.5, 0.0, math.pi / 2),
-              "follower_1": state(57, -1.5, 1.5), "follower_2": state(63, -1.5, 1.5)}  # fmt: skip
+              "key": state(57, -1.5, 1.5), "fill": state(63, -1.5, 1.5)}  # fmt: skip
     results = fly(mpc, states, 160)
     _assert_every_plan_feasible(results)
     # Step 70 (t = 35 s) is before the horizon previews the switch to side light at 40 s.
     for index, expected in ((70, (-45.0, 45.0)), (159, (-90.0, 90.0))):
         plans = results[index].plans
         camera = plans["leader"].start_pose[:3]
-        for name, angle in zip(("follower_1", "follower_2"), expected, strict=True):
+        for name, angle in zip(("key", "fill"), expected, strict=True):
             measured = _signed_angle_deg(camera, target, plans[name].start_pose[:3])
             assert measured == pytest.approx(angle, abs=5.0), (name, index)
 
@@ -220,10 +227,10 @@ def test_a_failing_solver_is_counted_never_raised(monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("solver crashed")
 
-    monkeypatch.setattr(mpc._leader.checked.fast, "solve", broken)
+    monkeypatch.setattr(mpc.solvers.leader.checked.fast, "solve", broken)
     results = fly(mpc, {"leader": state(90, 0, 1.5)}, 3)
     assert [r.solves[0].status for r in results] == ["fallback_ipopt"] * 3
-    monkeypatch.setattr(mpc._leader.checked.ipopt, "solve", broken)
+    monkeypatch.setattr(mpc.solvers.leader.checked.ipopt, "solve", broken)
     result = mpc.step(2.0, {"leader": state(90, 0, 1.5)})
     assert result.solves[0].status == "fallback_shifted"
     assert result.failures == 1 and mpc.counters.failures == 1

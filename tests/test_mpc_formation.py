@@ -96,8 +96,8 @@ def test_gimbal_aims_at_the_target():
 
 
 def test_plan_pitch_tilts_at_the_gimbal_rate_bound_at_a_change_of_ooi():
+    from lightcrew.controllers.formation_mpc import rate_limited
     from lightcrew.controllers.reference import MissionReference
-    from lightcrew.controllers.step import rate_limited
     from tests.mpc_worlds import make_mpc, segment, state
 
     np.testing.assert_allclose(rate_limited(np.array([1.0, 1.0, -1.0]), 0.0, 0.4), [0.4, 0.8, 0.4])

@@ -10,11 +10,16 @@ import numpy as np
 import pytest
 from mpc_worlds import TEAM_SLOTS, WORLD, fly, segment, state
 
+from lightcrew.controllers.formation_mpc import (
+    FormationMPC,
+    FormationSetup,
+    SolverSetup,
+    advance_states,
+)
 from lightcrew.controllers.params import MPCParams
 from lightcrew.controllers.plans import UAVState
 from lightcrew.controllers.reference import MissionReference
 from lightcrew.controllers.solvers import quiet_stdout
-from lightcrew.controllers.step import FormationMPC, advance_states
 from lightcrew.run.assembly import hull_reach_m
 
 HEIGHT_LIMITS_M = (0.3, 6.0)
@@ -27,10 +32,9 @@ def _leader_only(path_m, times_s, ooi_m=(100.0, 20.0, 1.5), **params) -> Formati
         np.asarray(path_m, float),
         (segment(0, 1000, ooi_m, [0, -1, 0]),),
     )
-    return FormationMPC(
-        MPCParams(**params), WORLD, reference, (), team_slots=TEAM_SLOTS,
-        hull_reach_m=REACH_M, height_limits_m=HEIGHT_LIMITS_M,
-    )  # fmt: skip
+    formation = FormationSetup((), hull_reach_m=REACH_M, height_limits_m=HEIGHT_LIMITS_M)
+    solvers = SolverSetup(team_slots=TEAM_SLOTS)
+    return FormationMPC(MPCParams(**params), WORLD, reference, formation, solvers)
 
 
 def test_plans_keep_inside_the_interior_height_range_by_the_margin():
@@ -74,14 +78,14 @@ def test_view_bound_is_a_hull_clearance_and_r_a_must_leave_room_for_the_hull():
         np.array([[100.0, 0.0, 1.5]]),
         (segment(0, 100, [100, 6, 1.5], [0, -1, 0]),),
     )
-    mpc = FormationMPC(MPCParams(), WORLD, reference, ("key",), team_slots=TEAM_SLOTS,
-                       hull_reach_m=REACH_M)  # fmt: skip
-    solver = mpc._followers[0]
+    formation = FormationSetup(("key",), hull_reach_m=REACH_M)
+    solvers = SolverSetup(team_slots=TEAM_SLOTS)
+    mpc = FormationMPC(MPCParams(), WORLD, reference, formation, solvers)
+    solver = mpc.solvers.followers[0]
     assert solver.p[solver.slices["d_a"]][0] == pytest.approx(MPCParams().d_a_m + REACH_M)
     assert solver.min_relaxed_r_a_m >= REACH_M
     with pytest.raises(ValueError, match="hull_reach_m"):
-        FormationMPC(MPCParams(r_a_m=0.35, r_s_m=2.0), WORLD, reference, ("key",),
-                     team_slots=TEAM_SLOTS, hull_reach_m=REACH_M)  # fmt: skip
+        FormationMPC(MPCParams(r_a_m=0.35, r_s_m=2.0), WORLD, reference, formation, solvers)
 
 
 def test_hull_reach_is_read_from_the_airframes():

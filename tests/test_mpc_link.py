@@ -21,7 +21,7 @@ def _plan() -> Plan:
         [rng.uniform(0.2, 1.5, n), rng.uniform(-1, 1, n), rng.uniform(-1.5, 1.5, n)]
     )
     return Plan(
-        uav="follower_1", start_time_s=10.0, step_s=0.5,
+        uav="key", start_time_s=10.0, step_s=0.5,
         start_pose=np.array([1.0, 2.0, 1.5, 0.4]), start_gimbal_yaw_rad=3.0,
         inputs=inputs, gimbal_rates_rad_s=rng.uniform(-0.5, 0.5, n),
         previous_input=np.zeros(3), previous_gimbal_rate=0.0,
@@ -68,8 +68,8 @@ def test_samples_hit_the_plan_points_and_carry_consistent_feed_forward():
 def test_past_the_horizon_the_uav_holds_the_last_point_at_rest():
     plan = _plan()
     link = SetpointLink()
-    link.update({"follower_1": plan})
-    trajectory, gimbal = link.setpoints("follower_1", plan.start_time_s + 9.0)
+    link.update({"key": plan})
+    trajectory, gimbal = link.setpoints("key", plan.start_time_s + 9.0)
     np.testing.assert_allclose(trajectory.position_m, plan.positions_m[-1])
     assert trajectory.velocity_m_s == (0.0, 0.0, 0.0)
     assert gimbal.pitch_rad == pytest.approx(plan.gimbal_pitch_rad[-1])

@@ -24,14 +24,24 @@ from lightcrew.evaluation.lighting_frames import (
     scoring_times,
 )
 from lightcrew.evaluation.lighting_plots import write_lighting_plot
-from lightcrew.evaluation.lighting_run import LightingSampler, score_run_lighting
-from lightcrew.evaluation.ooi_scores import (
-    LightScorer,
+from lightcrew.evaluation.lighting_results import (
+    FrameImages,
+    FrameMeasures,
+    Grazing,
+    LightAngle,
     SegmentLighting,
+)
+from lightcrew.evaluation.lighting_run import LightingSampler, score_run_lighting
+from lightcrew.evaluation.lighting_scores import (
     dose_by_ooi,
     quality_score,
+    score_measures,
+    segment_measures,
+    sub_scores,
 )
+from lightcrew.evaluation.ooi_scores import LightScorer
 from lightcrew.evaluation.photometric_model import Spotlight
+from lightcrew.evaluation.relief import ReliefScore
 from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.mission.types import Segment
 from lightcrew.paths import scenes_dir
@@ -93,6 +103,7 @@ def beside_camera(state: FrameState, target: np.ndarray) -> FrameState:
     return FrameState(state.t_s, state.camera, lights, drones)
 
 
+@pytest.mark.render
 def test_mission_plan_scores_better_than_a_light_beside_the_camera(church) -> None:
     mission, scene, scorer, state = church
     target = scene.ooi(mission.segments[0].ooi).target_m
@@ -106,6 +117,7 @@ def test_mission_plan_scores_better_than_a_light_beside_the_camera(church) -> No
     assert bad.key_fill_ratio == pytest.approx(1.0, abs=0.25)
 
 
+@pytest.mark.render
 def test_three_point_json_has_the_issue_fields(church) -> None:
     _, _, scorer, state = church
     result = scorer.score_segment(0, [state])
@@ -119,6 +131,7 @@ def test_three_point_json_has_the_issue_fields(church) -> None:
     assert entry["illuminance_mean_lux"] > 10.0
 
 
+@pytest.mark.render
 def test_a_camera_that_misses_its_ooi_scores_no_image_terms(church) -> None:
     """A closed-loop camera can point away from its OoI: 0 OoI pixels, null image scores."""
     _, _, scorer, state = church
@@ -132,6 +145,7 @@ def test_a_camera_that_misses_its_ooi_scores_no_image_terms(church) -> None:
     assert missed["quality"] < filmed["quality"]
 
 
+@pytest.mark.render
 def test_a_drone_in_front_of_the_camera_is_seen_and_its_shadow_counted(church) -> None:
     mission, scene, scorer, state = church
     target = scene.ooi(mission.segments[0].ooi).target_m
@@ -158,6 +172,70 @@ def test_quality_renormalises_and_penalises_dose() -> None:
     assert quality_score("three_point", {"exposure": 0.0, "drones": 1.0}) == pytest.approx(0.5)
 
 
+def frame_measures(
+    exposure: float, grazing: Grazing | None = None, **over: object
+) -> FrameMeasures:
+    """Measures of one frame, without rendering (the pure scoring path)."""
+    blank = np.zeros((2, 2))
+    base = FrameMeasures(
+        exposure_mean=exposure,
+        clipped_pct=0.0,
+        crushed_pct=0.0,
+        uniformity_u0=0.4,
+        shadow_area_pct=1.0,
+        shadow_contrast=0.5,
+        illuminance_mean_lux=100.0,
+        key_fill_ratio=2.0,
+        rim_index=float("nan"),
+        drone_shadow_pct=0.0,
+        ooi_px=500,
+        angles=(LightAngle("key", -45.0, -45.0, 0.0), LightAngle("fill", 45.0, 45.0, 0.0)),
+        drone_px=0,
+        lights_in_frame=0,
+        images=FrameImages(blank, blank > 0, (), (), blank),
+        grazing=grazing,
+    )
+    return replace(base, **over)
+
+
+def test_segment_measures_are_means_over_frames_without_nan() -> None:
+    seg = Segment(0.0, 36.0, "x", "three_point", 100.0, 2.0, 1.5, 8.0, dose_limit_lux_h=0.5)
+    frames = [
+        frame_measures(0.2, drone_px=30, ooi_px=400),
+        frame_measures(0.4, key_fill_ratio=float("nan"), lights_in_frame=1),
+    ]
+    m = segment_measures(3, seg, frames, times_s=(10.0, 20.0), exposed_s=36.0)
+    assert (m.segment_index, m.ooi, m.technique, m.times_s) == (3, "x", "three_point", (10, 20))
+    assert m.exposure_mean == pytest.approx(0.3)
+    assert m.key_fill_ratio == 2.0 and math.isnan(m.rim_index)  # NaN frames left out
+    assert (m.drone_in_frame_px, m.lights_in_frame, m.ooi_in_frame_px) == (30, 1, 400)
+    assert m.dose_lux_h == pytest.approx(1.0) and math.isnan(m.grazing_angle_deg)
+    subs = sub_scores(seg, m)
+    assert subs["key_fill"] == subs["angle"] == subs["uniformity"] == 1.0
+    assert subs["dose"] == pytest.approx(0.5)  # twice the limit
+    assert subs["drones"] == pytest.approx(1.0 - 30 / 500 - 0.5)
+    scored = score_measures(seg, m)
+    assert isinstance(scored, SegmentLighting) and scored.exposure_mean == m.exposure_mean
+    assert scored.quality == pytest.approx(quality_score("three_point", subs))
+    with pytest.raises(ValueError):
+        segment_measures(0, seg, [], (), 1.0)
+
+
+def test_side_light_sub_scores_take_grazing_and_relief_f1() -> None:
+    seg = Segment(0.0, 20.0, "x", "side_light", 100.0, 1.0, 0.3, 2.0)
+    frames = [frame_measures(0.4, Grazing(12.0, 80.0, 3.0, 2.0)), frame_measures(0.4)]
+    relief_score = ReliefScore(1.0, 0.5, detected=1, truth=2, true_positives=1)
+    m = segment_measures(0, seg, frames, (12.0, 16.0), 20.0, relief=relief_score)
+    assert (m.grazing_angle_deg, m.grazing_in_band_pct) == (12.0, 80.0)  # the frame that has it
+    subs = sub_scores(seg, m)
+    assert subs["grazing"] == pytest.approx(0.8)
+    assert subs["relief"] == pytest.approx(2 * 0.5 / 1.5)
+    assert "key_fill" not in subs and "angle" not in subs
+    entry = score_measures(seg, m).to_json()
+    assert entry["relief"]["recall"] == 0.5 and entry["relief_frontal"] is None
+
+
+@pytest.mark.render
 def test_contact_sheet_and_summary_plot_are_written(church, tmp_path: Path) -> None:
     _, _, scorer, state = church
     result = scorer.score_segment(0, [state])
@@ -174,6 +252,7 @@ def test_contact_sheet_and_summary_plot_are_written(church, tmp_path: Path) -> N
     assert isinstance(result, SegmentLighting) and not math.isnan(result.quality)
 
 
+@pytest.mark.render
 def test_dose_sums_per_ooi_against_the_tightest_limit(church) -> None:
     _, _, scorer, state = church
     result = scorer.score_segment(0, [state])
@@ -218,6 +297,7 @@ def test_frame_state_from_a_running_model() -> None:
     assert state.drones[0].yaw_rad == pytest.approx(math.pi / 2)
 
 
+@pytest.mark.render
 def test_sampler_fires_once_per_scoring_instant(church) -> None:
     mission = church[0]
     sampler = LightingSampler(mission)
@@ -226,6 +306,7 @@ def test_sampler_fires_once_per_scoring_instant(church) -> None:
     assert len(fired) == 1 and fired[0] == pytest.approx(due_s, abs=0.1)
 
 
+@pytest.mark.render
 def test_run_lighting_scores_recorded_segments_and_writes_files(church, tmp_path: Path) -> None:
     mission, scene, _, state = church
     states = {0: [state], 1: []}  # segment 1 never reached (a run cut short)

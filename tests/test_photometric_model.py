@@ -83,6 +83,7 @@ def grey_scene(tmp_path_factory: pytest.TempPathFactory) -> ScoringScene:
     scene.close()
 
 
+@pytest.mark.render
 def test_occlusion_by_ray_casting(grey_scene: ScoringScene) -> None:
     sc = grey_scene
     light = pm.Spotlight(np.array([3.0, 3.0, 1.0]), np.array([0.0, 0.0, -1.0]), 100.0, 60.0, 1.0)
@@ -104,6 +105,7 @@ def test_occlusion_by_ray_casting(grey_scene: ScoringScene) -> None:
         ((-0.9, 0.3, 0.35), (0.0, 0.0, 0.0)),  # grazing, ~20° to the surface
     ],
 )
+@pytest.mark.render
 def test_render_matches_model_within_5_percent(
     grey_scene: ScoringScene, light_m: tuple[float, ...], aim_m: tuple[float, ...]
 ) -> None:
@@ -137,6 +139,7 @@ def test_render_matches_model_within_5_percent(
     assert np.median(recovered / lux[readable]) == pytest.approx(1.0, abs=0.02)
 
 
+@pytest.mark.render
 def test_a_dimmed_light_is_re_exposed_and_still_matches_the_model(grey_scene: ScoringScene) -> None:
     """A light dimmed to ~6/255 on the grey target (a dimmer's fill far away): the 8-bit frame
     quantises it by more than 5 %, the re-exposed levels match the model within 2 % / 5 %."""

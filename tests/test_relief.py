@@ -152,6 +152,7 @@ def raking_results():
         ]
 
 
+@pytest.mark.render
 def test_raking_mission_reveals_the_relief_and_frontal_light_does_not(raking_results) -> None:
     assert [r.ooi for r in raking_results] == ["mosaic", "plaster"]
     true_positives = sum(r.relief.true_positives for r in raking_results)

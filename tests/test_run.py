@@ -9,6 +9,7 @@ determinism test flies ci_short's first 16 s (its first scoring instant is 15.4 
 from __future__ import annotations
 
 import json
+import pickle
 
 import imageio.v3 as iio
 import numpy as np
@@ -22,6 +23,7 @@ from lightcrew.evaluation.metrics_json import without_wall_clock
 from lightcrew.mission.loader import load_mission, load_mission_and_scene
 from lightcrew.paths import scenes_dir
 from lightcrew.run.config import RunConfig, VideoConfig
+from lightcrew.run.results import to_json
 from lightcrew.run.runner import MissionRun, run_mission
 from lightcrew.sim.abort import AbortLimits, RunAbortError, check_finite, check_fly_away
 from lightcrew.sim.render import RenderBackendError
@@ -49,21 +51,25 @@ def flown(tmp_path_factory):
 @pytest.mark.render
 def test_ci_short_completes_without_collision_or_view_intrusion(flown):
     result, _ = flown
-    m = result.metrics
-    assert m["exit_status"] == "completed", m["exit_reason"]
-    assert m["completed"] is True and m["sim_time_s"] == pytest.approx(m["planned_time_s"])
-    assert m["collisions"] == 0
-    assert m["fov_intrusion_s"] == 0.0, m["min_frustum_distance_m"]
-    assert m["min_clearance_m"] > 0.0 and m["min_separation_m"] > 0.0
-    assert m["mpc"]["failures"] == 0
+    m, flight = result.metrics, result.metrics.flight
+    assert m.exit_status == "completed", m.exit_reason
+    assert m.completed is True and m.sim_time_s == pytest.approx(m.planned_time_s)
+    assert flight.collisions == 0
+    assert flight.fov_intrusion_s == 0.0, flight.min_frustum_distance_m
+    assert flight.min_clearance_m > 0.0 and flight.min_separation_m > 0.0
+    assert m.mpc.failures == 0
 
 
 @pytest.mark.slow
 @pytest.mark.render
 def test_every_output_exists_and_parses(flown):
     result, out = flown
-    m = json.loads((out / "metrics.json").read_text())
-    assert m == json.loads(json.dumps(result.metrics))
+    text = (out / "metrics.json").read_text()
+    m = json.loads(text)
+    # The typed metrics the run returns are what it wrote: same keys, order and values, and
+    # they survive pickling (lightcrew check --workers sends them between processes).
+    assert json.dumps(to_json(result.metrics), indent=2) + "\n" == text
+    assert to_json(pickle.loads(pickle.dumps(result.metrics))) == m
     assert [entry["ooi"] for entry in m["lighting"]] == ["christ_statue", "pulpit"]
     for entry in m["lighting"]:
         assert set(entry["light_angle_error_deg"]) == {"key", "fill"}
@@ -76,6 +82,27 @@ def test_every_output_exists_and_parses(flown):
         assert np.all(np.diff(table["t_s"]) > 0)
     assert "cost_path" in pd.read_parquet(out / "trajectories" / "leader.parquet")
     assert "cost_formation" in pd.read_parquet(out / "trajectories" / "key.parquet")
+    # The flight's numbers agree with the 10 Hz trajectory rows they come from.
+    flight = result.metrics.flight
+    tables = {
+        n: pd.read_parquet(out / "trajectories" / f"{n}.parquet") for n in ("leader", "key", "fill")
+    }
+    for name, table in tables.items():
+        assert flight.min_clearance_by_uav_m[name] == pytest.approx(
+            table.clearance_m.min(), abs=1e-6
+        )
+    assert flight.min_clearance_m == min(flight.min_clearance_by_uav_m.values())
+    for role in ("key", "fill"):
+        view = tables[role].view_distance_m.min()
+        assert flight.min_frustum_distance_m[role] == pytest.approx(view, abs=1e-6)
+    leader = tables["leader"]
+    mission = load_mission(CI_SHORT)
+    expert = mission.path.position_at(leader.t_s.to_numpy())
+    error = np.linalg.norm(leader[["x_m", "y_m", "z_m"]].to_numpy() - expert, axis=1)
+    assert flight.tracking_rmse_m == pytest.approx(np.sqrt(np.mean(error**2)), abs=1e-6)
+    assert 0.0 <= m["sim_time_s"] - leader.t_s.iloc[-1] <= 0.1 + 1e-9  # the last 10 Hz row
+    steps = m["sim_time_s"] / mission.mpc.control_period_s
+    assert result.metrics.mpc.steps == pytest.approx(steps, abs=1)
     for plot in ("plots/trajectories.png", "plots/cost.png"):
         image = iio.imread(out / plot)
         assert image.shape[0] > 200 and image.std() > 5  # a drawn figure, not blank
@@ -120,8 +147,8 @@ def _non_blank_png(path) -> None:
 @pytest.mark.slow
 @pytest.mark.render
 def test_ci_short_scores_three_point_lighting_with_sheets_and_a_plot(flown):
-    result, out = flown
-    m = result.metrics
+    _, out = flown
+    m = json.loads((out / "metrics.json").read_text())
     assert m["lighting_scoring"]["enabled"] is True
     assert m["lighting_scoring"]["segments_scored"] == [0, 1]
     mission = load_mission(CI_SHORT)
@@ -221,6 +248,8 @@ def test_same_seed_gives_the_same_metrics_and_light_scores(tmp_path):
     pd.testing.assert_frame_equal(a, b)
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_ctrl_c_leaves_a_readable_partial_result(tmp_path):
     mission, scene, model = load_mission_and_scene(CI_SHORT)
     run = MissionRun(mission, scene, model, RunConfig(out_dir=tmp_path, video=None, progress=False))
@@ -238,6 +267,7 @@ def test_ctrl_c_leaves_a_readable_partial_result(tmp_path):
     assert len(pd.read_parquet(tmp_path / "trajectories" / "leader.parquet")) >= 15
 
 
+@pytest.mark.slow
 def test_scoring_without_gl_fails_before_flying_and_no_scoring_flies(tmp_path, monkeypatch):
     mission, scene, model = load_mission_and_scene(CI_SHORT)
     monkeypatch.setenv("MUJOCO_GL", "disable")

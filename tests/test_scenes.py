@@ -162,6 +162,7 @@ def _free_start_points(info, obstacle_map: ObstacleMap, count: int) -> np.ndarra
     return np.array(chosen)
 
 
+@pytest.mark.slow
 def test_generator_reproduces_the_committed_scenes(tmp_path):
     """The committed files are what tools/generate_scenes.py makes (deterministic, up to date)."""
     script = (

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from lightcrew.batch.spec import RunTask
     from lightcrew.run.config import RunConfig
+    from lightcrew.run.results import RunResult
 
 METRICS_FILE = "metrics.json"
 FAILURE_FILE = "failure.json"
@@ -31,8 +32,10 @@ FAILED = "failed"
 @dataclass(frozen=True)
 class TaskOutcome:
     """How one run ended: ``status`` is ``finished`` (metrics.json written, whatever the flight's
-    exit status) or ``failed`` (an exception; ``error`` is its message). ``skipped``: found
-    complete on disk, not flown again. ``wall_s``: this task's wall-clock time, s."""
+    exit status) or ``failed`` (an exception; ``error`` is its message). ``metrics``: the
+    metrics.json document (the batch's results flatten it whatever its fields; a skipped run's
+    is read from disk). ``skipped``: found complete on disk, not flown again. ``wall_s``: this
+    task's wall-clock time, s."""
 
     run_id: str
     status: str
@@ -75,13 +78,13 @@ def _run_config(task: RunTask, out_dir: Path) -> RunConfig:
     )
 
 
-def fly(task: RunTask, out_dir: Path) -> dict[str, Any]:
-    """Fly ``task`` with its overrides, outputs in ``out_dir``; returns the metrics.json content."""
+def fly(task: RunTask, out_dir: Path) -> RunResult:
+    """Fly ``task`` with its overrides, outputs in ``out_dir``."""
     from lightcrew.mission.overrides import load_mission_with_overrides
     from lightcrew.run.runner import MissionRun
 
     mission, scene, model = load_mission_with_overrides(task.mission_path, task.overrides)
-    return MissionRun(mission, scene, model, _run_config(task, out_dir)).run().metrics
+    return MissionRun(mission, scene, model, _run_config(task, out_dir)).run()
 
 
 def _error_message(error: BaseException) -> str:
@@ -110,7 +113,7 @@ def run_task(task: RunTask, runs_dir: str | Path) -> TaskOutcome:
         shutil.rmtree(temporary)
     started = time.perf_counter()
     try:
-        metrics = fly(task, temporary)
+        result = fly(task, temporary)
     except Exception as error:  # recorded per run: one bad run must not stop the batch
         message = _error_message(error)
         temporary.mkdir(parents=True, exist_ok=True)
@@ -122,8 +125,11 @@ def run_task(task: RunTask, runs_dir: str | Path) -> TaskOutcome:
             )
         _publish(temporary, final)
         return TaskOutcome(task.run_id, FAILED, message, None, time.perf_counter() - started)
-    if metrics.get("exit_status") == "interrupted":  # Ctrl-C reached the worker: not a result
+    if result.exit_status == "interrupted":  # Ctrl-C reached the worker: not a result
         shutil.rmtree(temporary, ignore_errors=True)
         return TaskOutcome(task.run_id, FAILED, "interrupted", None, time.perf_counter() - started)
     _publish(temporary, final)
+    from lightcrew.run.results import to_json
+
+    metrics = to_json(result.metrics)
     return TaskOutcome(task.run_id, FINISHED, None, metrics, time.perf_counter() - started)

@@ -128,11 +128,11 @@ def run(args: argparse.Namespace) -> int:
             "use a seed >= 0 and positive durations",
         ) from None
     result = run_mission(mission, config, args.fault)
-    m = result.metrics
+    m, flight = result.metrics, result.metrics.flight
     print(
-        f"{m['mission']}: {result.exit_status} ({result.reason}); sim {m['sim_time_s']:.1f} s, "
-        f"RTF {m['realtime_factor']}, collisions {m['collisions']}, "
-        f"min clearance {m['min_clearance_m']} m, fov intrusion {m['fov_intrusion_s']} s"
+        f"{m.mission}: {result.exit_status} ({result.reason}); sim {m.sim_time_s:.1f} s, "
+        f"RTF {m.realtime_factor}, collisions {flight.collisions}, "
+        f"min clearance {flight.min_clearance_m} m, fov intrusion {flight.fov_intrusion_s} s"
     )
     print(f"outputs in {result.out_dir}")
     return EXIT_CODES.get(result.exit_status, 1)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from lightcrew import photometry
+from lightcrew.controllers.crew_status import uav_names
 from lightcrew.controllers.formation import FormationGeometry, role_angle_rad
 from lightcrew.controllers.params import MPCParams
 from lightcrew.errors import MissionError
@@ -326,7 +327,7 @@ def read_mpc_params(root: TableReader) -> MPCParams:
 
 
 def read_faults(root: TableReader, formation: Formation, end_time_s: float) -> tuple[Fault, ...]:
-    uav_names = (LEADER, *formation.followers)
+    names = uav_names(formation.followers)
     faults = []
     for block in root.array_of_tables("fault", required=False):
         block.check_keys(FAULT_KEYS)
@@ -338,7 +339,7 @@ def read_faults(root: TableReader, formation: Formation, end_time_s: float) -> t
                 f"is after the mission ends ({end_time_s} s)",
                 f"use a time <= {end_time_s} s",
             )
-        uav = block.optional_string("uav", choices=uav_names)
+        uav = block.optional_string("uav", choices=names)
         spec = FAULT_KIND_TABLE[kind]
         check_fault_uav(spec, uav, block, LEADER)
         params = check_fault_params(spec, block.subtable("params"))

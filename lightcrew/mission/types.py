@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from lightcrew import photometry
+from lightcrew.controllers.crew_status import LEADER as LEADER  # camera UAV; followers: roles
 from lightcrew.controllers.formation import ROLES as ROLES  # re-exported vocabulary
 from lightcrew.controllers.formation import TECHNIQUES as TECHNIQUES
 from lightcrew.controllers.formation import FormationGeometry
@@ -26,8 +27,6 @@ MAX_SEED = 2**63 - 1
 
 FAULT_KINDS = tuple(FAULT_KIND_TABLE)
 """Kinds of ``[[fault]]`` (lightcrew.mission.fault_schema has their parameters)."""
-LEADER = "leader"
-"""Name of the camera UAV in ``[[fault]] uav``; followers are named by their role."""
 
 MAX_FOLLOWERS = 7
 """MuJoCo's classic renderer draws at most 8 lights; the scene keeps one slot (ambient)."""

@@ -1,7 +1,8 @@
 """From a loaded mission to the things a run flies: the fleet, the MPC and its reference.
 
-Naming: the fleet's UAVs are ``leader`` and the followers' roles (``key``, ``fill``...); the
-formation MPC names them ``leader``, ``follower_1``, ``follower_2``... in the same order.
+Naming: one set of UAV names for the fleet, the MPC, the faults and the outputs: ``leader`` and
+the followers' roles (``key``, ``fill``...), in fleet order
+(:func:`lightcrew.controllers.crew_status.uav_names`).
 Start poses: the leader on the first waypoint; each follower behind the camera on its role's
 side, outside the camera's view and clear of obstacles (its desired formation position may lie
 inside the view: the MPC's view term then moves it out); every UAV hovering, facing the first OoI.
@@ -15,12 +16,13 @@ from functools import cache
 import mujoco
 import numpy as np
 
+from lightcrew.controllers.crew_status import uav_names
 from lightcrew.controllers.formation import role_angle_rad
+from lightcrew.controllers.formation_mpc import FormationMPC, FormationSetup
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.reference import LightingSegment, MissionReference
-from lightcrew.controllers.step import FormationMPC
 from lightcrew.evaluation.preflight_geometry import planned_frame
-from lightcrew.mission.loader import LEADER, Mission
+from lightcrew.mission.loader import Mission
 from lightcrew.paths import quadrotor_xml
 from lightcrew.sim.fleet import UavSpec
 from lightcrew.sim.scene import SceneInfo
@@ -28,18 +30,22 @@ from lightcrew.sim.scene import SceneInfo
 
 @dataclass(frozen=True)
 class CrewNames:
-    """Fleet names (``leader``, roles) and the MPC's names for the same UAVs, in fleet order."""
+    """The UAVs' names (``leader``, then the roles) in fleet order: the fleet's, the MPC's and
+    the outputs' alike."""
 
     fleet: tuple[str, ...]
-    mpc: tuple[str, ...]
+
+    @property
+    def leader(self) -> str:
+        return self.fleet[0]
 
     @property
     def followers(self) -> tuple[str, ...]:
         return self.fleet[1:]
 
 
-def crew_names(mission: Mission, mpc: FormationMPC) -> CrewNames:
-    return CrewNames((LEADER, *mission.formation.followers), tuple(mpc.names))
+def crew_names(mission: Mission) -> CrewNames:
+    return CrewNames(uav_names(mission.formation.followers))
 
 
 def mission_reference(mission: Mission, scene: SceneInfo) -> MissionReference:
@@ -90,36 +96,28 @@ def hull_reach_m(variants: tuple[str, ...] = ("camera", "light")) -> float:
     return reach
 
 
-def mpc_obstacle_map(scene_model, scene: SceneInfo, r_a_m: float) -> ObstacleMap:
-    """The scene's obstacles (``ObstacleMap.from_model``). Height limits are the MPC's own
-    (``FormationMPC(height_limits_m=...)``, see :func:`build_mpc`); ``scene`` and ``r_a_m`` are
-    kept for the runner's call."""
-    del scene, r_a_m
-    return ObstacleMap.from_model(scene_model)
-
-
 def build_mpc(
     mission: Mission,
     scene: SceneInfo,
     obstacle_map: ObstacleMap,
     rng: np.random.Generator | None = None,
 ) -> FormationMPC:
-    """The formation MPC of the mission (its MPCParams, roles, lights and camera); ``rng``
-    draws the plan exchange's faults (lost messages, neighbour noise)."""
+    """The formation MPC of the mission (its MPCParams, roles, lights and camera) avoiding
+    ``obstacle_map`` (the scene's obstacles, ``ObstacleMap.from_model``: the floor and ceiling
+    are the MPC's own height limits, ``FormationSetup.height_limits_m``, from the scene's
+    interior); ``rng`` draws the plan exchange's faults (lost messages, neighbour noise)."""
     formation = mission.formation
-    return FormationMPC(
-        mission.mpc,
-        obstacle_map,
-        mission_reference(mission, scene),
-        formation.followers,
+    setup = FormationSetup(
+        follower_roles=formation.followers,
         intensity_cd=formation.intensity_cd,
         fov_horizontal_deg=formation.fov_horizontal_deg,
         aspect=formation.aspect_ratio,
         geometry=formation.geometry,
         hull_reach_m=hull_reach_m(),
         height_limits_m=(float(scene.interior_min_m[2]), float(scene.interior_max_m[2])),
-        rng=rng,
     )
+    reference = mission_reference(mission, scene)
+    return FormationMPC(mission.mpc, obstacle_map, reference, setup, rng=rng)
 
 
 START_BEHIND_M = (1.5, 2.5, 0.5, 3.5)
@@ -176,10 +174,11 @@ def fleet_specs(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -
     the first OoI."""
     start = planned_frame(mission, scene, float(mission.path.times_s[0]))
     yaw = float(start.yaw_rad)
-    specs = [UavSpec(LEADER, "camera", tuple(map(float, start.camera_m)), yaw)]
+    leader, *followers = crew_names(mission).fleet
+    specs = [UavSpec(leader, "camera", tuple(map(float, start.camera_m)), yaw)]
     lights = follower_start_positions(mission, scene, obstacle_map)
-    for role, position in zip(mission.formation.followers, lights, strict=True):
+    for name, position in zip(followers, lights, strict=True):
         specs.append(
-            UavSpec(role, "light", tuple(map(float, position)), yaw, mission.formation.intensity_cd)
+            UavSpec(name, "light", tuple(map(float, position)), yaw, mission.formation.intensity_cd)
         )
     return specs

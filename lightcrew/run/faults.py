@@ -20,31 +20,81 @@ each fault starts at the first tick at or after its ``t_s`` and, where it has a 
 - ``solver_failure``: the UAV's position solves fail (or time out) for ``duration_s``.
 
 Every start and end, and every reaction of the crew and the flight controllers, is a
-:class:`RunEvent` (``events`` in metrics.json). UAVs are named as in missions: ``leader`` and
+:class:`RunEvent` (``events`` in metrics.json). UAVs are named as everywhere: ``leader`` and
 the follower roles.
+
+The injector acts on narrow interfaces, one per thing a fault changes: the crew's
+:class:`~lightcrew.controllers.crew_status.CrewStatus` (who is halted), the MPC as a
+:class:`Planner`, the plan exchange as a :class:`PlanLink`, each flight controller as a
+:class:`ModeSwitch`, the fleet as a :class:`Plant` (forces, rotor thrust: the fleet owns every
+write to the model) and the estimator as a :class:`NoiseModel`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Protocol
 
-import mujoco
 import numpy as np
 
 from lightcrew.controllers.crew import LinkFault
+from lightcrew.controllers.crew_status import CrewStatus
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.plans import UAVState
 from lightcrew.controllers.reference import MissionReference
-from lightcrew.controllers.step import FormationMPC
 from lightcrew.mission.types import Fault
 from lightcrew.sim.estimator import EstimatorNoise
-from lightcrew.sim.fleet import UavHandle
-from lightcrew.sim.flight_controller import FlightController, Mode
+from lightcrew.sim.flight_controller import Mode
 
-MOTORS = 4
-"""Rotor actuators come first in each UAV's actuator block (motor1..4)."""
+
+class Planner(Protocol):
+    """What faults change in the formation MPC (:class:`~lightcrew.controllers.formation_mpc.
+    FormationMPC`)."""
+
+    @property
+    def reference(self) -> MissionReference: ...
+
+    def resume(self, name: str, time_s: float, state: UAVState) -> None: ...
+
+    def force_failures(self, name: str, until_s: float, mode: str, time_s: float) -> None: ...
+
+    def perceive(
+        self, obstacle_map: ObstacleMap, reference: MissionReference, time_s: float, why: str
+    ) -> None: ...
+
+
+class PlanLink(Protocol):
+    """The plan exchange (:class:`~lightcrew.controllers.crew.PlanExchange`)."""
+
+    def set_link_fault(self, name: str, fault: LinkFault | None) -> None: ...
+
+    def raise_neighbour_noise(self, std_m: float) -> None: ...
+
+
+class ModeSwitch(Protocol):
+    """One flight controller's commander (:class:`~lightcrew.sim.flight_controller.
+    FlightController`)."""
+
+    @property
+    def mode(self) -> Mode: ...
+
+    def request_mode(self, mode: Mode, state) -> bool: ...
+
+
+class Plant(Protocol):
+    """The airframes in the physics (:class:`~lightcrew.sim.fleet.Fleet`)."""
+
+    def add_force(self, name: str, force_n) -> None: ...
+
+    def scale_rotor_thrust(self, name: str, motor: int, factor: float) -> None: ...
+
+
+class NoiseModel(Protocol):
+    """The state estimator (:class:`~lightcrew.sim.estimator.StateEstimator`)."""
+
+    def set_noise(self, name: str, noise: EstimatorNoise) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -68,34 +118,32 @@ class _Action:
 
 
 class FaultInjector:
-    """Applies ``faults`` to one run. ``fleet_names`` / ``mpc_names``: the same UAVs in the
-    same order, named as in missions and as in the MPC. ``rng`` draws map perturbations;
+    """Applies ``faults`` to one run of ``crew`` (UAV names and halted members: the crew's).
+    ``flight_controllers``: one per UAV name. ``rng`` draws map perturbations;
     ``to_mpc_state`` turns an estimate into the MPC's :class:`UAVState`."""
 
     def __init__(
         self,
         faults: Sequence[Fault],
         *,
-        mpc: FormationMPC,
+        crew: CrewStatus,
+        planner: Planner,
+        link: PlanLink,
         obstacle_map: ObstacleMap,
-        controllers: Sequence[FlightController],
-        uavs: Sequence[UavHandle],
-        fleet_names: Sequence[str],
-        mpc_names: Sequence[str],
-        estimator,
-        model: mujoco.MjModel,
+        flight_controllers: Mapping[str, ModeSwitch],
+        plant: Plant,
+        estimator: NoiseModel,
         rng: np.random.Generator,
         to_mpc_state: Callable[[object], UAVState],
     ) -> None:
-        self.mpc = mpc
+        self.crew = crew
+        self.planner = planner
+        self.link = link
         self.obstacle_map = obstacle_map
-        self.controllers = dict(zip(fleet_names, controllers, strict=True))
-        self.uavs = dict(zip(fleet_names, uavs, strict=True))
-        self.fleet_names = tuple(fleet_names)
-        self.to_mpc = dict(zip(fleet_names, mpc_names, strict=True))
-        self.to_fleet = dict(zip(mpc_names, fleet_names, strict=True))
+        self.names = crew.names
+        self.controllers = {name: flight_controllers[name] for name in self.names}
+        self.plant = plant
         self.estimator = estimator
-        self.model = model
         self.rng = rng
         actions = []
         for fault in faults:
@@ -110,7 +158,6 @@ class FaultInjector:
         """UAVs whose flight controller receives no setpoints (the runner skips them)."""
         self.await_plan: set[str] = set()
         """UAVs to put back in offboard once their MPC has published a plan again."""
-        self.halted: set[str] = set()
         self.injected = 0
         self._resuming: set[str] = set()
         self._to_mpc_state = to_mpc_state
@@ -120,16 +167,16 @@ class FaultInjector:
         return not self._pending
 
     # -- the 100 Hz tick ---------------------------------------------------------------------
-    def update(self, t_s: float, data: mujoco.MjData, states) -> None:
+    def update(self, t_s: float, states) -> None:
         """Start and end the faults due by ``t_s``; ``states``: estimates in fleet order."""
-        by_name = dict(zip(self.fleet_names, states, strict=True))
+        by_name = dict(zip(self.names, states, strict=True))
         while self._pending and self._pending[0].t_s <= t_s + 1e-9:
             action = self._pending.pop(0)
             if action.start:
                 self.injected += 1
-                self._start(action.fault, t_s, data, by_name)
+                self._start(action.fault, t_s, by_name)
             else:
-                self._end(action.fault, t_s, data, by_name)
+                self._end(action.fault, t_s, by_name)
 
     def after_control(self) -> None:
         """After an MPC step: members waiting for a plan get their setpoint stream back."""
@@ -141,13 +188,13 @@ class FaultInjector:
         """After the setpoints went out: put the members that got theirs back in offboard."""
         if not self._resuming:
             return
-        by_name = dict(zip(self.fleet_names, states, strict=True))
+        by_name = dict(zip(self.names, states, strict=True))
         for name in sorted(self._resuming):
             fc = self.controllers[name]
             if fc.mode is Mode.HOLD and fc.request_mode(Mode.OFFBOARD, by_name[name]):
                 self._event(t_s, name, "offboard_resumed", "setpoints flowing again")
             elif fc.mode in (Mode.LAND, Mode.DISARMED):
-                self._halt(name, t_s, "its flight controller is landing: the member stays out")
+                self.crew.halt(name, t_s, "its flight controller is landing: the member stays out")
                 self.cut_streams.add(name)
         self._resuming.clear()
 
@@ -155,32 +202,29 @@ class FaultInjector:
         """A member whose flight controller left offboard (a failsafe, an emergency) stops
         planning: its plans would describe a flight it does not fly. Call once offboard began."""
         for name, fc in self.controllers.items():
-            if name in self.halted or name in self._resuming or name in self.await_plan:
+            if name in self.crew.halted or name in self._resuming or name in self.await_plan:
                 continue
             if fc.mode is not Mode.OFFBOARD:
-                self._halt(name, t_s, f"its flight controller left offboard ({fc.mode.value})")
+                self.crew.halt(name, t_s, f"its flight controller left offboard ({fc.mode.value})")
 
     # -- starts and ends ---------------------------------------------------------------------
-    def _start(self, fault: Fault, t_s: float, data, states) -> None:
+    def _start(self, fault: Fault, t_s: float, states) -> None:
         kind, uav, params = fault.kind, fault.uav, fault.params
         self._event(t_s, uav, f"fault_{kind}", _describe(params))
         if kind == "follower_stop":
-            self._halt(uav, t_s, "follower_stop")
-            self.cut_streams.add(uav)
+            self.halt(uav, t_s, "follower_stop")
             self.controllers[uav].request_mode(Mode.HOLD, states[uav])
         elif kind == "drop_out":
-            self._halt(uav, t_s, "drop_out")
-            self.cut_streams.add(uav)
+            self.halt(uav, t_s, "drop_out")
         elif kind == "land":
-            self._halt(uav, t_s, "land")
-            self.cut_streams.add(uav)
+            self.halt(uav, t_s, "land")
             self.controllers[uav].request_mode(Mode.LAND, states[uav])
         elif kind == "setpoint_loss":
             self.cut_streams.add(uav)
         elif kind == "plan_drop":
             link = LinkFault(t_s, t_s + params["duration_s"], params["probability"],
                              params["latency_s"])  # fmt: skip
-            self.mpc.exchange.set_link_fault(self.to_mpc[uav], link)
+            self.link.set_link_fault(uav, link)
         elif kind == "localisation_noise":
             noise = EstimatorNoise(
                 position_std_m=params["position_std_m"],
@@ -188,60 +232,52 @@ class FaultInjector:
                 position_bias_std_m=params["position_bias_std_m"],
                 position_drift_m_sqrt_s=params["position_drift_m_sqrt_s"],
             )
-            for name in [uav] if uav else self.fleet_names:
+            for name in [uav] if uav else self.names:
                 self.estimator.set_noise(name, noise)
-            self.mpc.exchange.neighbour_std_m = max(
-                self.mpc.exchange.neighbour_std_m, params["neighbour_std_m"]
-            )
+            self.link.raise_neighbour_noise(params["neighbour_std_m"])
         elif kind == "map_perturbation":
             perceived = self.obstacle_map.perturbed(self.rng, params["obstacle_sigma_m"])
-            reference = _perturbed_reference(self.mpc.reference, self.rng, params["ooi_sigma_m"])
-            self.mpc.perceive(perceived, reference, t_s, _describe(params))
+            reference = _perturbed_reference(
+                self.planner.reference, self.rng, params["ooi_sigma_m"]
+            )
+            self.planner.perceive(perceived, reference, t_s, _describe(params))
         elif kind == "gust":
             force = np.asarray(params["force_n"], dtype=float)
-            for name in [uav] if uav else self.fleet_names:
-                body = self.uavs[name].body_id
-                data.xfrc_applied[body, :3] += force
+            for name in [uav] if uav else self.names:
+                self.plant.add_force(name, force)
         elif kind == "motor_loss":
-            actuator = self.uavs[uav].actuator_adr + int(params["motor"]) - 1
-            self.model.actuator_gainprm[actuator, 0] *= 1.0 - params["thrust_loss"]
+            factor = 1.0 - params["thrust_loss"]
+            self.plant.scale_rotor_thrust(uav, int(params["motor"]), factor)
         elif kind == "solver_failure":
-            self.mpc.force_failures(
-                self.to_mpc[uav], t_s + params["duration_s"], params["mode"], t_s
-            )
+            self.planner.force_failures(uav, t_s + params["duration_s"], params["mode"], t_s)
 
-    def _end(self, fault: Fault, t_s: float, data, states) -> None:
+    def _end(self, fault: Fault, t_s: float, states) -> None:
         kind, uav, params = fault.kind, fault.uav, fault.params
         self._event(t_s, uav, f"fault_{kind}_end", f"after {params['duration_s']:g} s")
         if kind == "follower_stop":
             self._resume(uav, t_s, states)
         elif kind == "setpoint_loss":
-            if uav in self.halted and self.controllers[uav].mode is Mode.HOLD:
+            if uav in self.crew.halted and self.controllers[uav].mode is Mode.HOLD:
                 self._resume(uav, t_s, states)
-            elif uav not in self.halted:
+            elif uav not in self.crew.halted:
                 self.await_plan.add(uav)
         elif kind == "plan_drop":
-            self.mpc.exchange.set_link_fault(self.to_mpc[uav], None)
+            self.link.set_link_fault(uav, None)
         elif kind == "gust":
             force = np.asarray(params["force_n"], dtype=float)
-            for name in [uav] if uav else self.fleet_names:
-                data.xfrc_applied[self.uavs[name].body_id, :3] -= force
+            for name in [uav] if uav else self.names:
+                self.plant.add_force(name, -force)
 
     def _resume(self, uav: str, t_s: float, states) -> None:
         """Restart a halted member's MPC; its stream and offboard come back after the next
         control step has planned for it."""
-        self.mpc.resume(self.to_mpc[uav], t_s, self._to_mpc_state(states[uav]))
-        self.halted.discard(uav)
+        self.planner.resume(uav, t_s, self._to_mpc_state(states[uav]))
         self.await_plan.add(uav)
 
     def halt(self, uav: str, t_s: float, why: str) -> None:
         """Stop ``uav``'s MPC (it no longer plans or publishes) and cut its setpoint stream."""
-        self._halt(uav, t_s, why)
+        self.crew.halt(uav, t_s, why)
         self.cut_streams.add(uav)
-
-    def _halt(self, uav: str, t_s: float, why: str) -> None:
-        self.halted.add(uav)
-        self.mpc.halt(self.to_mpc[uav], t_s, why)
 
     def _event(self, t_s: float, uav: str | None, kind: str, detail: str) -> None:
         self.events.append(RunEvent(t_s, uav, kind, detail))

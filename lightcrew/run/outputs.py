@@ -1,8 +1,13 @@
 """End of a run: close the recorders, reduce the metrics, write every output (docs/outputs.md).
 
+The runner hands over a :class:`FlownRun` when the loop stops (what the flight left: its
+summaries, tables, events, recorders and timing); :func:`finish_outputs` writes the files,
+builds the run's :class:`~lightcrew.run.results.RunMetrics` once and writes it as metrics.json
+(:func:`~lightcrew.run.results.to_json`).
+
 Light scoring (renders of the frames recorded in flight, contact sheets, ``plots/lighting.png``)
-runs here when ``RunConfig.scoring`` is on; its entries are merged into the flight's ``lighting``
-list per segment and its wall time is ``timing.lighting_s``.
+runs here when ``RunConfig.scoring`` is on; its scores join the flight's ``lighting`` entry of
+each segment and its wall time is ``timing.lighting_s``.
 
 Also splits the wall-clock time: the MPC, the setpoint link, metrics, logging, rendering,
 encoding and Rerun are timed where they run; physics is ``mj_step``'s cost measured on a copy of
@@ -15,20 +20,87 @@ from __future__ import annotations
 import copy
 import math
 import time
-from typing import TYPE_CHECKING, Any
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, replace
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
-from lightcrew.evaluation.lighting_run import RunLighting, score_run_lighting
-from lightcrew.evaluation.metrics_json import read_metrics, write_metrics
+from lightcrew.evaluation.lighting_run import score_run_lighting
+from lightcrew.evaluation.metrics_json import write_metrics
 from lightcrew.evaluation.plots import plot_costs, plot_trajectories
 from lightcrew.evaluation.preflight_geometry import outline
+from lightcrew.run.results import (
+    TASK_TIMING_KEYS,
+    FaultsSummary,
+    FlightTiming,
+    LightingEntry,
+    ListedFault,
+    MpcSummary,
+    RunMetrics,
+    RunResult,
+    RunTiming,
+    ScoringSummary,
+    VideoSummary,
+    to_json,
+)
 
 if TYPE_CHECKING:
-    from lightcrew.run.runner import MissionRun, RunResult
+    from lightcrew.controllers.obstacle_map import ObstacleMap
+    from lightcrew.evaluation.flight_metrics import FlightSummary
+    from lightcrew.evaluation.lighting_frames import FrameState
+    from lightcrew.evaluation.rerun_log import RerunLog
+    from lightcrew.evaluation.trajectory_log import TrajectoryLog
+    from lightcrew.evaluation.video import RunVideo
+    from lightcrew.mission.loader import Mission
+    from lightcrew.run.config import RunConfig
+    from lightcrew.run.faults import RunEvent
+    from lightcrew.sim.scene import SceneInfo
 
 PHYSICS_CALIBRATION_STEPS = 500
+
+
+@dataclass(frozen=True, eq=False)
+class FlownRun:
+    """What a flight leaves for the end of the run.
+
+    ``exit_status``/``exit_reason``: how it ended; ``started_utc``: when (ISO 8601, s);
+    ``wall_s``: the flight's wall time, s; ``sim_time_s`` and ``steps``: simulated time, s, and
+    physics steps flown; ``model``/``data``: the fleet's model and the final state (for the
+    physics calibration); ``uav_names``: the fleet, leader first; ``flight``, ``log``,
+    ``tracking_cost`` (per UAV: (time s, tracking cost) of each position solve), ``mpc``:
+    the flight's summaries and tables; ``events``: its timeline, sorted by time;
+    ``lighting_states``: the scoring frames recorded per segment index; ``goal_distance_m``:
+    the leader's final distance to the path's end, m; ``video``/``rerun``: the recorders, still
+    open (None when off).
+    """
+
+    mission: Mission
+    scene: SceneInfo
+    seed: int
+    config: RunConfig
+    exit_status: str
+    exit_reason: str
+    started_utc: str
+    wall_s: float
+    sim_time_s: float
+    steps: int
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    uav_names: tuple[str, ...]
+    obstacle_map: ObstacleMap
+    flight: FlightSummary
+    log: TrajectoryLog
+    tracking_cost: Mapping[str, Sequence[tuple[float, float]]]
+    mpc: MpcSummary
+    events: tuple[RunEvent, ...]
+    faults_injected: int
+    lighting_states: Mapping[int, Sequence[FrameState]]
+    goal_distance_m: float
+    timing: FlightTiming
+    video: RunVideo | None = None
+    rerun: RerunLog | None = None
 
 
 def physics_step_s(model: mujoco.MjModel, data: mujoco.MjData) -> float:
@@ -40,31 +112,14 @@ def physics_step_s(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     return (time.perf_counter() - started) / PHYSICS_CALIBRATION_STEPS
 
 
-def _mpc_summary(run: MissionRun) -> dict[str, Any]:
-    steps = run.step_results
-    solve_ms = [r.solver_time_ms for r in steps]
-    step_ms = [r.solver_time_ms + r.glue_time_ms for r in steps]
-    counters = run.mpc.counters
-    return {
-        "steps": len(steps),
-        "solve_ms_median": float(np.median(solve_ms)) if steps else None,
-        "solve_ms_p95": float(np.percentile(solve_ms, 95)) if steps else None,
-        "step_ms_median": float(np.median(step_ms)) if steps else None,
-        "step_ms_max": float(np.max(step_ms)) if steps else None,
-        "failures": int(sum(r.failures for r in steps)),
-        "by_status": {k: int(v) for k, v in sorted(counters.by_status.items())},
-        "relaxed_solves": int(sum(s.relaxed_m > 0 for r in steps for s in r.solves)),
-    }
-
-
-def _origin_clearance(run: MissionRun) -> float | None:
+def _origin_clearance(run: FlownRun) -> float | None:
     """Smallest distance of any UAV's body origin to the obstacle map over the logged rows, m.
 
     This is what the MPC's hard constraint r_a bounds (plus the flight controller's error).
     """
     points = [
         np.column_stack([f["x_m"], f["y_m"], f["z_m"]])
-        for f in (run.log.frame(n) for n in run.names.fleet)
+        for f in (run.log.frame(n) for n in run.uav_names)
         if len(f)
     ]
     if not points:
@@ -72,9 +127,9 @@ def _origin_clearance(run: MissionRun) -> float | None:
     return float(np.min(run.obstacle_map.signed_distance(np.vstack(points))))
 
 
-def _write_plots(run: MissionRun) -> list:
-    frames = {name: run.log.frame(name) for name in run.names.fleet}
-    leader = frames[run.names.fleet[0]]
+def _write_plots(run: FlownRun) -> list:
+    frames = {name: run.log.frame(name) for name in run.uav_names}
+    leader = frames[run.uav_names[0]]
     if not len(leader):
         return []
     times = leader["t_s"].to_numpy()
@@ -102,50 +157,40 @@ def _write_plots(run: MissionRun) -> list:
             outlines,
             title,
         ),
-        plot_costs(folder / "cost.png", run.tracking_cost, title, _plot_events(run)),
+        plot_costs(folder / "cost.png", run.tracking_cost, title, _plot_events(run.events)),
     ]
 
 
-def _plot_events(run: MissionRun) -> list[tuple[float, str]]:
+def _plot_events(events: Sequence[RunEvent]) -> list[tuple[float, str]]:
     """(time s, label) of the injections and the crew's detections and reactions."""
     shown = ("fault_", "lost_", "rejoined", "brake", "role_change", "emergency", "touchdown")
-    return [(e.t_s, f"{e.uav or 'world'}: {e.kind}") for e in run.events()
+    return [(e.t_s, f"{e.uav or 'world'}: {e.kind}") for e in events
             if e.kind.startswith(shown)]  # fmt: skip
 
 
-def _scoring_summary(run: MissionRun, lit: RunLighting | None) -> dict[str, Any]:
-    """Whether the light was scored, which segments were, and by which frame rule."""
-    if lit is None:
-        return {"enabled": False, "segments_scored": [], "frame_rule": None}
-    return {
-        "enabled": True,
-        "segments_scored": sorted(lit.entries),
-        "frames": sum(len(v) for v in run.lighting.states.values()),
-        "frame_rule": lit.frame_rule,
-    }
-
-
-def finish_outputs(
-    run: MissionRun, status: str, reason: str, wall_s: float, started_utc: str
-) -> RunResult:
-    from lightcrew.run.runner import RunResult
-
-    config, sim, timing = run.config, run.sim, run.timing
+def finish_outputs(run: FlownRun) -> RunResult:
+    """Close the recorders, write the trajectories, plots, light scores and metrics.json."""
+    config = run.config
     writing_started = time.perf_counter()
     outputs: list[str] = []
+    video_timing: dict[str, float] = {}
     if run.video is not None:
-        run.video.close()
-        outputs += [str(p.name) for p in (run.video.preview_path, run.video.overview_path) if p]
-        timing["rendering_s"] = run.video.render_s
-        timing["rendering_preview_s"] = run.video.preview_s
-        timing["rendering_segmentation_s"] = run.video.segmentation_s
-        timing["rendering_overview_s"] = run.video.overview_s
-        timing["encoding_s"] = run.video.encode_s
+        video = run.video
+        video.close()
+        outputs += [str(p.name) for p in (video.preview_path, video.overview_path) if p]
+        video_timing = {
+            "rendering_s": video.render_s,
+            "rendering_preview_s": video.preview_s,
+            "rendering_segmentation_s": video.segmentation_s,
+            "rendering_overview_s": video.overview_s,
+            "encoding_s": video.encode_s,
+        }
+    rerun_close_s = 0.0
     if run.rerun is not None:
         started = time.perf_counter()
-        run.rerun.log_events(run.events())
+        run.rerun.log_events(run.events)
         run.rerun.close()
-        timing["rerun_s"] += time.perf_counter() - started
+        rerun_close_s = time.perf_counter() - started
         outputs.append("recording.rrd")
     traj_paths = run.log.write(config.out_dir / "trajectories", config.trajectory_format)
     outputs += [str(p.relative_to(config.out_dir)) for p in traj_paths]
@@ -154,69 +199,81 @@ def finish_outputs(
     lit = None
     if config.scoring:
         lit = score_run_lighting(
-            run.mission, run.scene, run.lighting.states, config.out_dir, plots=config.plots
+            run.mission, run.scene, run.lighting_states, config.out_dir, plots=config.plots
         )
-        timing["lighting_s"] = lit.wall_s
         outputs += list(lit.outputs)
-    physics_s = physics_step_s(run.model, sim.data) * sim.tick
-    from lightcrew.run.runner import TASK_TIMING_KEYS
-
-    in_tasks = sum(timing.get(k, 0.0) for k in (*TASK_TIMING_KEYS, "rendering_s", "encoding_s"))
-    timing["physics_s"] = physics_s
-    timing["flight_control_s"] = max(timing["loop_s"] - in_tasks - physics_s, 0.0)
-    flight = run.metrics.summary()
-    events = run.events()
-    sim_time = sim.time_s
-    params = run.mission.mpc
-    metrics: dict[str, Any] = {
-        "mission": run.mission.name,
-        "mission_file": run.mission.file.name,
-        "scene": run.scene.name,
-        "seed": run.seed,
-        "exit_status": status,
-        "exit_reason": reason,
-        "completed": status == "completed",
-        "partial": status != "completed",
-        "sim_time_s": round(sim_time, 6),
-        "planned_time_s": round(run.mission.end_time_s, 6),
-        "started_utc": started_utc,
-        "wall_time_s": round(wall_s, 3),
-        "realtime_factor": round(sim_time / wall_s, 3) if wall_s > 0 else None,
-        **flight,
-        "min_origin_clearance_m": _origin_clearance(run),
-        "final_goal_distance_m": round(run.goal_distance_m(), 6),
-        "r_a_m": params.r_a_m,
-        "r_s_m": params.r_s_m,
-        "mpc": _mpc_summary(run),
-        "faults": {
-            "listed": [
-                {"kind": f.kind, "uav": f.uav, "t_s": f.t_s, "params": _jsonable(f.params)}
-                for f in run.mission.faults
-            ],
-            "injected": run.faults.injected,
-        },
-        "events": [e.as_dict() for e in events],
-        "video": None
-        if config.video is None
-        else {
-            "frames": run.video.frames,
-            "fps": config.video.fps,
-            "width": config.video.width,
-            "height": config.video.height,
-        },
-        "outputs": sorted([*outputs, "metrics.json"]),
-    }
-    _mark_lost_shots(metrics["lighting"], events, run)
-    metrics["lighting_scoring"] = _scoring_summary(run, lit)
+    physics_s = physics_step_s(run.model, run.data) * run.steps
+    flight_timing = {**asdict(run.timing), "rerun_s": run.timing.rerun_s + rerun_close_s}
+    in_tasks = sum(
+        flight_timing[k] if k in flight_timing else video_timing.get(k, 0.0)
+        for k in (*TASK_TIMING_KEYS, "rendering_s", "encoding_s")
+    )
+    # The scores without the images kept for the contact sheets (written above).
+    scored = lit.results if lit is not None else ()
+    scores = {r.segment_index: replace(r, images=None) for r in scored}
+    lighting = tuple(
+        LightingEntry(geometry, crew_out, scores.get(index))
+        for index, (geometry, crew_out) in enumerate(
+            zip(run.flight.lighting, crew_out_by_segment(run.events, run.mission), strict=False)
+        )
+    )
+    video_summary = None
+    if config.video is not None and run.video is not None:
+        video_summary = VideoSummary(
+            run.video.frames, config.video.fps, config.video.width, config.video.height
+        )
+    scoring = ScoringSummary(enabled=False)
     if lit is not None:
-        for i, entry in enumerate(metrics["lighting"]):
-            entry.update(lit.entries.get(i, {}))
-        metrics["lighting_dose_by_ooi"] = lit.dose_by_ooi
-    timing["writing_s"] = time.perf_counter() - writing_started
-    timing["total_s"] = wall_s + timing["writing_s"]  # flight + every output, scoring included
-    metrics["timing"] = {k: round(v, 3) for k, v in sorted(timing.items())}
-    written = read_metrics(write_metrics(config.out_dir / "metrics.json", metrics))
-    return RunResult(status, reason, written, config.out_dir)
+        scoring = ScoringSummary(
+            enabled=True,
+            segments_scored=tuple(sorted(scores)),
+            frames=sum(len(v) for v in run.lighting_states.values()),
+            frame_rule=lit.frame_rule,
+        )
+    origin_clearance_m = _origin_clearance(run)
+    writing_s = time.perf_counter() - writing_started
+    timing = RunTiming(
+        **flight_timing,
+        **video_timing,
+        lighting_s=None if lit is None else lit.wall_s,
+        physics_s=physics_s,
+        flight_control_s=max(run.timing.loop_s - in_tasks - physics_s, 0.0),
+        writing_s=writing_s,
+        total_s=run.wall_s + writing_s,  # flight + every output, scoring included
+    )
+    params = run.mission.mpc
+    metrics = RunMetrics(
+        mission=run.mission.name,
+        mission_file=run.mission.file.name,
+        scene=run.scene.name,
+        seed=run.seed,
+        exit_status=run.exit_status,
+        exit_reason=run.exit_reason,
+        sim_time_s=round(run.sim_time_s, 6),
+        planned_time_s=round(run.mission.end_time_s, 6),
+        started_utc=run.started_utc,
+        wall_time_s=round(run.wall_s, 3),
+        realtime_factor=round(run.sim_time_s / run.wall_s, 3) if run.wall_s > 0 else None,
+        flight=run.flight,
+        lighting=lighting,
+        min_origin_clearance_m=origin_clearance_m,
+        final_goal_distance_m=round(run.goal_distance_m, 6),
+        r_a_m=params.r_a_m,
+        r_s_m=params.r_s_m,
+        mpc=run.mpc,
+        faults=FaultsSummary(
+            tuple(ListedFault(f.kind, f.uav, f.t_s, dict(f.params)) for f in run.mission.faults),
+            run.faults_injected,
+        ),
+        events=run.events,
+        video=video_summary,
+        outputs=tuple(sorted([*outputs, "metrics.json"])),
+        lighting_scoring=scoring,
+        lighting_dose_by_ooi=None if lit is None else lit.dose_by_ooi,
+        timing=timing,
+    )
+    write_metrics(config.out_dir / "metrics.json", to_json(metrics))
+    return RunResult(metrics, config.out_dir)
 
 
 OUT_OF_FORMATION = {"mpc_halted", "lost_plan_timeout", "lost_off_plan", "brake", "emergency_land"}
@@ -224,20 +281,9 @@ OUT_OF_FORMATION = {"mpc_halted", "lost_plan_timeout", "lost_off_plan", "brake",
 BACK_IN_FORMATION = {"mpc_resumed", "rejoined", "mpc_recovered"}
 
 
-def _jsonable(params) -> dict:
-    out = {}
-    for key, value in params.items():
-        if isinstance(value, float) and not math.isfinite(value):
-            value = None if math.isnan(value) else str(value)
-        elif isinstance(value, tuple):
-            value = list(value)
-        out[key] = value
-    return out
-
-
-def _mark_lost_shots(lighting: list[dict], events, run) -> None:
-    """``shot_lost`` per segment: a member was out of the formation (halted, lost by the
-    others, braking or landing) for part of it; safety won over the shot there."""
+def crew_out_by_segment(events: Sequence[RunEvent], mission: Mission) -> list[dict[str, float]]:
+    """Per path segment, the time each member was out of the formation during it (halted, lost
+    by the others, braking or landing), s by UAV, rounded to ms; only members that were."""
     out_intervals: dict[str, list[list[float]]] = {}
     for event in events:
         if event.uav is None:
@@ -247,7 +293,8 @@ def _mark_lost_shots(lighting: list[dict], events, run) -> None:
             spans.append([event.t_s, math.inf])
         elif event.kind in BACK_IN_FORMATION and spans and spans[-1][1] == math.inf:
             spans[-1][1] = event.t_s
-    for entry, segment in zip(lighting, run.mission.segments, strict=False):
+    out = []
+    for segment in mission.segments:
         out_s: dict[str, float] = {}
         for uav, spans in out_intervals.items():
             overlap = sum(
@@ -256,9 +303,5 @@ def _mark_lost_shots(lighting: list[dict], events, run) -> None:
             )
             if overlap > 0:
                 out_s[uav] = round(overlap, 3)
-        entry["crew_out_s"] = out_s
-        entry["shot_lost"] = bool(out_s)
-        if out_s:
-            entry["shot_lost_reason"] = "out of formation: " + ", ".join(
-                f"{uav} {seconds:g} s" for uav, seconds in sorted(out_s.items())
-            )
+        out.append(out_s)
+    return out

@@ -26,39 +26,27 @@ import math
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from lightcrew.controllers.formation import role_angle_rad
 from lightcrew.controllers.light_dimmer import LightDimmer
-from lightcrew.controllers.plans import StepResult, UAVState
+from lightcrew.controllers.mpc_state import mpc_state
+from lightcrew.controllers.obstacle_map import ObstacleMap
+from lightcrew.controllers.plans import StepResult
 from lightcrew.controllers.setpoint_link import SetpointLink
-from lightcrew.controllers.view_pyramid import half_angles_rad
-from lightcrew.evaluation.flight_metrics import (
-    FlightMetrics,
-    MetricsSample,
-    SegmentInfo,
-    signed_light_angle_rad,
-    spot_illuminance_lux,
-)
-from lightcrew.evaluation.frustum import FrustumProbe
-from lightcrew.evaluation.geom_probes import ContactMonitor, DistanceProbe
+from lightcrew.evaluation.flight_sampler import FlightSampler, optical_axis
+from lightcrew.evaluation.geom_probes import ContactMonitor
 from lightcrew.evaluation.lighting_frames import frame_state_from_data
 from lightcrew.evaluation.lighting_run import LightingSampler
-from lightcrew.evaluation.metrics_json import write_metrics
-from lightcrew.evaluation.trajectory_log import TrajectoryLog, cost_columns, plan_columns
 from lightcrew.mission.loader import Mission, load_mission_and_scene
-from lightcrew.photometry import candela_from_diffuse
-from lightcrew.run.assembly import build_mpc, crew_names, fleet_specs, mpc_obstacle_map
+from lightcrew.run.assembly import build_mpc, crew_names, fleet_specs
 from lightcrew.run.config import RunConfig
 from lightcrew.run.faults import FaultInjector, RunEvent
+from lightcrew.run.outputs import FlownRun, finish_outputs
+from lightcrew.run.results import TASK_TIMING_KEYS, FlightTiming, MpcSummary, RunResult
 from lightcrew.sim.abort import RunAbortError, check_finite, check_fly_away
-from lightcrew.sim.attitude import yaw_of
 from lightcrew.sim.fleet import Fleet
 from lightcrew.sim.flight_controller import Mode
 from lightcrew.sim.loop import Simulation
@@ -67,34 +55,6 @@ from lightcrew.sim.scene import SceneInfo
 from lightcrew.sim.setpoints import GimbalSetpoint, TrajectorySetpoint
 
 PROGRESS_CHUNK_S = 0.5
-TRAVEL_HEADING_MIN_SPEED_M_S = 0.3
-PHYSICS_CALIBRATION_STEPS = 500
-TASK_TIMING_KEYS = (
-    "mpc_s",
-    "setpoint_link_s",
-    "contacts_s",
-    "metrics_s",
-    "logging_s",
-    "rerun_s",
-    "dimmer_s",
-    "faults_s",
-)
-"""Wall time of the loop's tasks, s (``timing`` in metrics.json; the rest is physics and flight
-control)."""
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """How a run ended and where its outputs are. ``metrics``: the metrics.json content."""
-
-    exit_status: str
-    reason: str
-    metrics: dict[str, Any]
-    out_dir: Path
-
-    @property
-    def completed(self) -> bool:
-        return self.exit_status == "completed"
 
 
 def require_scoring_renderer() -> None:
@@ -106,40 +66,6 @@ def require_scoring_renderer() -> None:
             f"light scoring renders offscreen: {error}; or run without scores (--no-scoring, "
             "RunConfig(scoring=False))"
         ) from None
-
-
-def optical_axis(data: mujoco.MjData, camera_id: int) -> np.ndarray:
-    """Unit optical axis of a MuJoCo camera in the world (cameras look along their -z)."""
-    return -data.cam_xmat[camera_id].reshape(3, 3)[:, 2]
-
-
-def gimbal_world_yaw(state) -> float:
-    """World heading of a gimbal's optical axis from a UAV state estimate (attitude + joints)."""
-    w, x, y, z = state.quaternion
-    jy, jp = state.gimbal_yaw_rad, state.gimbal_pitch_rad
-    dx, dy, dz = math.cos(jp) * math.cos(jy), math.cos(jp) * math.sin(jy), math.sin(jp)
-    wx = (1 - 2 * (y * y + z * z)) * dx + 2 * (x * y - w * z) * dy + 2 * (x * z + w * y) * dz
-    wy = 2 * (x * y + w * z) * dx + (1 - 2 * (x * x + z * z)) * dy + 2 * (y * z - w * x) * dz
-    return math.atan2(wy, wx)
-
-
-def mpc_state(state) -> UAVState:
-    """The MPC's view of one estimate: position, heading of travel, gimbal yaw, velocity."""
-    return UAVState(
-        np.array(state.position_m),
-        travel_heading(state),
-        gimbal_world_yaw(state),
-        np.array(state.velocity_m_s),  # plans start from it, within the acceleration limits
-    )
-
-
-def travel_heading(state, min_speed_m_s: float = TRAVEL_HEADING_MIN_SPEED_M_S) -> float:
-    """Heading of travel θ of the arc model: the horizontal velocity's direction when moving
-    faster than ``min_speed_m_s``, else the body yaw (at rest the two agree by design)."""
-    vx, vy, _ = state.velocity_m_s
-    if vx * vx + vy * vy > min_speed_m_s * min_speed_m_s:
-        return math.atan2(vy, vx)
-    return yaw_of(state.quaternion)
 
 
 class MissionRun:
@@ -154,15 +80,18 @@ class MissionRun:
             require_scoring_renderer()
         self.timing: dict[str, float] = {}
         started = time.perf_counter()
-        self.obstacle_map = mpc_obstacle_map(scene_model, scene, mission.mpc.r_a_m)
+        self.obstacle_map = ObstacleMap.from_model(scene_model)  # height limits: the MPC's own
         self.mpc = build_mpc(
             mission, scene, self.obstacle_map, rng=np.random.default_rng([self.seed, 1])
         )
-        self.names = crew_names(mission, self.mpc)
+        self.crew = self.mpc.crew
+        """Who flies in the formation now: the MPC, the faults and the runner read this one."""
+        self.names = crew_names(mission)
         self.fleet = Fleet.build(
             fleet_specs(mission, scene, self.obstacle_map), scene=mission.scene_path
         )
-        self._apply_formation_optics()
+        formation = mission.formation
+        self.fleet.set_optics(formation.cutoff_deg, formation.exponent, formation.fov_vertical_deg)
         self.sim = Simulation(self.fleet, seed=self.seed)
         self.sim.reset(airborne=True, seed=self.seed)
         self.timing["setup_s"] = time.perf_counter() - started
@@ -172,56 +101,32 @@ class MissionRun:
         self.followers = [self.fleet.uav(n) for n in self.names.followers]
         self.faults = FaultInjector(
             mission.faults,
-            mpc=self.mpc,
+            crew=self.crew,
+            planner=self.mpc,
+            link=self.mpc.exchange,
             obstacle_map=self.obstacle_map,
-            controllers=[self.sim.controller(n) for n in self.names.fleet],
-            uavs=[self.fleet.uav(n) for n in self.names.fleet],
-            fleet_names=self.names.fleet,
-            mpc_names=self.names.mpc,
+            flight_controllers={n: self.sim.controller(n) for n in self.names.fleet},
+            plant=self.fleet,
             estimator=self.sim.estimator,
-            model=self.model,
             rng=np.random.default_rng([self.seed, 2]),
             to_mpc_state=mpc_state,
         )
         self._offboard_started = False
         self.run_events: list[RunEvent] = []
         """Events the runner itself records (touchdowns, emergencies); see :meth:`events`."""
-        half_h, half_v = half_angles_rad(
-            mission.formation.fov_horizontal_deg, mission.formation.aspect_ratio
-        )
         self.contacts = ContactMonitor(self.fleet)
-        self.distances = DistanceProbe(self.fleet)
-        self.frustum = FrustumProbe(
-            self.fleet, self.leader.camera_id, half_h, half_v, self.followers
-        )
-        self.targets = [scene.ooi(s.ooi) for s in mission.segments]
-        self.metrics = FlightMetrics(
-            uav_names=self.names.fleet,
-            follower_roles=self.names.followers,
-            sample_period_s=1.0 / config.metrics_hz,
-            segments=tuple(
-                SegmentInfo(
-                    s.ooi,
-                    s.technique,
-                    s.t_start_s,
-                    s.t_end_s,
-                    {
-                        r: role_angle_rad(r, s.technique, mission.formation.geometry)
-                        for r in self.names.followers
-                    },
-                )
-                for s in mission.segments
-            ),
-        )
-        self.log = TrajectoryLog(self.names.fleet)
-        self.lighting = LightingSampler(mission)
-        self.dimmer = LightDimmer(
-            self.model,
+        self.sampler = FlightSampler(
+            self.fleet,
             mission,
             scene,
+            self.names.fleet,
             self.names.followers,
-            [u.light_id for u in self.followers],
-            self.leader.camera_id,
+            sample_period_s=1.0 / config.metrics_hz,
+        )
+        """The metrics-rate measures: flight metrics (``.metrics``), trajectories (``.log``)."""
+        self.lighting = LightingSampler(mission)
+        self.dimmer = LightDimmer(
+            self.fleet.lights, mission, scene, self.names.followers, self.leader.camera_id
         )
         self._light_handles = [
             (role, uav.light_id, uav.body_id)
@@ -237,16 +142,6 @@ class MissionRun:
             self.timing[key] = 0.0
 
     # -- set-up ---------------------------------------------------------------------------------
-    def _apply_formation_optics(self) -> None:
-        """Spot cone and falloff of the mission, and the camera's field of view."""
-        formation, model = self.mission.formation, self.fleet.model
-        for uav in self.fleet.uavs:
-            if uav.light_id is not None:
-                model.light_cutoff[uav.light_id] = formation.cutoff_deg
-                model.light_exponent[uav.light_id] = formation.exponent
-            if uav.camera_id is not None:
-                model.cam_fovy[uav.camera_id] = formation.fov_vertical_deg
-
     def _open_outputs(self) -> None:
         config = self.config
         if config.video is not None:
@@ -256,58 +151,53 @@ class MissionRun:
             self.video = RunVideo(
                 self.model, self.leader.camera_id, geoms, config.video, config.out_dir
             )
-            self.metrics.video_frame_period_s = 1.0 / config.video.fps
+            self.sampler.metrics.video_frame_period_s = 1.0 / config.video.fps
         if config.rerun:
             from lightcrew.evaluation.rerun_log import RerunLog
 
             self.rerun = RerunLog(
                 config.out_dir / "recording.rrd", f"{self.mission.name} seed {self.seed}"
             )
-            self.rerun.log_scene(self.model, self.distances.static, self.distances.planes)
+            distances = self.sampler.distances
+            self.rerun.log_scene(self.model, distances.static, distances.planes)
 
     # -- periodic tasks -------------------------------------------------------------------------
     def _control(self, sim: Simulation) -> None:
         started = time.perf_counter()
-        states = {
-            mpc_name: mpc_state(s) for mpc_name, s in zip(self.names.mpc, sim.states(), strict=True)
-        }
+        estimates = zip(self.names.fleet, sim.states(), strict=True)
+        states = {name: mpc_state(estimate) for name, estimate in estimates}
         result = self.mpc.step(sim.time_s, states)
         self.step_results.append(result)
         self.link.update(result.plans)
         self.faults.after_control()
-        out = self.mpc.halted | set(self.mpc.monitor.lost)
-        flown = zip(self.mpc.followers, self.mpc.roles, strict=True)
-        roles = [None if name in out else role for name, role in flown]
-        if tuple(roles) != self.dimmer.roles:
+        roles = self.crew.flown_roles()
+        if roles != self.dimmer.roles:
             self.dimmer.set_roles(roles)
         for solve in result.solves:
             if solve.problem in ("leader_position", "follower_position"):
-                fleet_name = self.names.fleet[self.names.mpc.index(solve.uav)]
-                self._last_solve[fleet_name] = (solve.cost_by_term, solve.status)
+                self._last_solve[solve.uav] = (solve.cost_by_term, solve.status)
                 tracking = solve.cost_by_term.get("path", solve.cost_by_term.get("formation"))
-                self.tracking_cost[fleet_name].append((sim.time_s, float(tracking)))
+                self.tracking_cost[solve.uav].append((sim.time_s, float(tracking)))
         self.timing["mpc_s"] += time.perf_counter() - started
 
     def _stream(self, sim: Simulation) -> None:
         started = time.perf_counter()
         t = sim.time_s
         cut = self.faults.cut_streams
-        for mpc_name, fleet_name, fc in zip(
-            self.names.mpc, self.names.fleet, sim.controllers, strict=True
-        ):
-            if fleet_name in cut:
-                self._setpoints.pop(fleet_name, None)  # no setpoint: no setpoint error either
+        for name, fc in zip(self.names.fleet, sim.controllers, strict=True):
+            if name in cut:
+                self._setpoints.pop(name, None)  # no setpoint: no setpoint error either
                 continue
-            trajectory, gimbal = self.link.setpoints(mpc_name, t)
+            trajectory, gimbal = self.link.setpoints(name, t)
             fc.submit(trajectory)
             fc.submit_gimbal(gimbal)
-            self._setpoints[fleet_name] = (trajectory, gimbal)
+            self._setpoints[name] = (trajectory, gimbal)
         self.faults.after_stream(t, sim.states())
         self.timing["setpoint_link_s"] += time.perf_counter() - started
 
     def _dim(self, sim: Simulation) -> None:
         started = time.perf_counter()
-        self.dimmer.update(sim.model, sim.data, sim.time_s)
+        self.dimmer.update(sim.data, sim.time_s)
         self.timing["dimmer_s"] += time.perf_counter() - started
 
     def _inject(self, sim: Simulation) -> None:
@@ -319,7 +209,7 @@ class MissionRun:
     def _inject_faults(self, sim: Simulation) -> None:
         states = sim.states()
         if not self.faults.idle:
-            self.faults.update(sim.time_s, sim.data, states)
+            self.faults.update(sim.time_s, states)
         if self._offboard_started:
             self.faults.watch_modes(sim.time_s)
         limit = self.config.limits.emergency_error_m
@@ -340,10 +230,8 @@ class MissionRun:
 
     def events(self) -> list[RunEvent]:
         """The run's timeline: injections, crew reactions, flight-controller events, ours."""
-        to_fleet = dict(zip(self.names.mpc, self.names.fleet, strict=True))
         events = list(self.faults.events) + list(self.run_events)
-        events += [RunEvent(e.t_s, to_fleet.get(e.uav, e.uav), e.kind, e.detail)
-                   for e in self.mpc.events]  # fmt: skip
+        events += [RunEvent(e.t_s, e.uav, e.kind, e.detail) for e in self.crew.events]
         for name, fc in zip(self.names.fleet, self.sim.controllers, strict=True):
             events += [RunEvent(e.time_s, name, f"fc_{e.kind}", e.detail) for e in fc.events]
         return sorted(events, key=lambda e: e.t_s)
@@ -353,7 +241,7 @@ class MissionRun:
             return
         started = time.perf_counter()
         events = self._touchdowns(self.contacts.update(sim.data))
-        self.metrics.add_contacts(events)
+        self.sampler.metrics.add_contacts(events)
         self.timing["contacts_s"] += time.perf_counter() - started
         if events and self.config.limits.stop_on_collision:
             e = events[0]
@@ -364,13 +252,13 @@ class MissionRun:
     def _touchdowns(self, events):
         """Contacts of a UAV landing (or landed) by a fault with the static scene are touchdowns,
         recorded as events, not collisions."""
-        if not events or not self.faults.halted:
+        if not events or not self.crew.halted:
             return events
         kept = []
         uav_names = {u.name for u in self.fleet.uavs}
         for event in events:
             fc = self.sim.controller(event.uav)
-            landing = fc.mode in (Mode.LAND, Mode.DISARMED) and event.uav in self.faults.halted
+            landing = fc.mode in (Mode.LAND, Mode.DISARMED) and event.uav in self.crew.halted
             other_uav = event.other.split("/", 1)[0] in uav_names
             if landing and not other_uav:
                 self.run_events.append(
@@ -381,18 +269,11 @@ class MissionRun:
         return kept
 
     def _sample(self, sim: Simulation) -> None:
+        """The metrics tick: abort checks, the scoring frame when due, the flight measures and
+        the trajectory rows (:class:`FlightSampler`), the Rerun series."""
         started = time.perf_counter()
         data, t = sim.data, sim.time_s
         check_finite(data)
-        positions = np.array([data.qpos[u.qpos_adr : u.qpos_adr + 3] for u in self.fleet.uavs])
-        errors = np.array(
-            [
-                np.linalg.norm(p - self._setpoints[n][0].position_m)
-                if n in self._setpoints and self._setpoints[n][0].position_m is not None
-                else math.nan
-                for n, p in zip(self.names.fleet, positions, strict=True)
-            ]
-        )
         segment = self.mission.path.segment_index_at(t)
         if self.config.scoring and self.lighting.due(segment, t):
             self._dim(sim)  # the scored frame sees the intensity set for its own poses
@@ -402,113 +283,35 @@ class MissionRun:
                     self.model, data, t, self.leader.camera_id, self._light_handles
                 ),
             )
-        target = self.targets[segment].target_m
-        normal = self.targets[segment].normal
-        cam = self.leader.camera_id
-        camera_m = data.cam_xpos[cam].copy()
-        axis = optical_axis(data, cam)
-        to_target = target - camera_m
-        boxes = self.distances.uav_boxes(data)  # once for both probes
-        clearance = self.distances.clearances(data, boxes)
-        separation = self.distances.separations(data, boxes)
-        frustum = self.frustum.distances(data)
-        formation = self.mission.formation
-        angle, distance, lux = {}, {}, {}
-        for uav in self.followers:
-            light_m = data.light_xpos[uav.light_id]
-            angle[uav.name] = float(signed_light_angle_rad(camera_m, target, light_m))
-            distance[uav.name] = float(np.linalg.norm(light_m - target))
-            lux[uav.name] = float(
-                spot_illuminance_lux(
-                    light_m,
-                    data.light_xdir[uav.light_id],
-                    target,
-                    normal,
-                    candela_from_diffuse(float(self.model.light_diffuse[uav.light_id][0])),
-                    formation.exponent,
-                    math.radians(formation.cutoff_deg),
-                )
-            )
-        sample = MetricsSample(
-            time_s=t,
-            clearance_m=clearance,
-            separation_m=float(np.min(separation)),
-            frustum_m=frustum,
-            leader_m=positions[0].copy(),
-            expert_m=self.mission.path.position_at(t),
-            camera_yaw_rad=math.atan2(axis[1], axis[0]),
-            desired_yaw_rad=math.atan2(to_target[1], to_target[0]),
-            fc_error_m=errors,
-            segment=segment,
-            light_angle_rad=angle,
-            light_distance_m=distance,
-            illuminance_lux=lux,
-        )
-        self.metrics.add(sample)
+        measured = self.sampler.measure(data, t, segment, self._setpoints)
         self.timing["metrics_s"] += time.perf_counter() - started
-        self._log_rows(sim, positions, clearance, segment, frustum)
+        started = time.perf_counter()
+        plans = self.step_results[-1].plans if self.step_results else {}
+        self.sampler.log_rows(
+            data,
+            measured,
+            sim.states(),
+            [fc.mode.value for fc in sim.controllers],
+            self._setpoints,
+            plans,
+            self._last_solve,
+        )
+        self.timing["logging_s"] += time.perf_counter() - started
         if self.rerun is not None:
             rerun_started = time.perf_counter()
             self.rerun.log_step(
-                t, self.fleet, data, self.step_results[-1].plans, self.names, sample
+                t, self.fleet, data, self.step_results[-1].plans, self.names, measured.sample
             )
             self.timing["rerun_s"] += time.perf_counter() - rerun_started
         check_fly_away(
             self.names.fleet,
-            positions,
-            errors,
+            measured.positions_m,
+            measured.fc_error_m,
             self.scene.interior_min_m,
             self.scene.interior_max_m,
             self.config.limits,
             t,
         )
-
-    def _log_rows(self, sim, positions, clearance, segment: int, frustum) -> None:
-        started = time.perf_counter()
-        data = sim.data
-        plans = self.step_results[-1].plans if self.step_results else {}
-        qpos, qvel = data.qpos.tolist(), data.qvel.tolist()  # Python floats: cheaper to index
-        for i, (uav, state) in enumerate(zip(self.fleet.uavs, sim.states(), strict=True)):
-            a = uav.qpos_adr
-            v = uav.qvel_adr
-            trajectory, gimbal = self._setpoints.get(uav.name, (None, None))
-            row: dict[str, Any] = {
-                "t_s": sim.time_s,
-                "x_m": positions[i][0],
-                "y_m": positions[i][1],
-                "z_m": positions[i][2],
-                "qw": qpos[a + 3],
-                "qx": qpos[a + 4],
-                "qy": qpos[a + 5],
-                "qz": qpos[a + 6],
-                "yaw_rad": yaw_of(tuple(qpos[a + 3 : a + 7])),
-                "vx_m_s": qvel[v],
-                "vy_m_s": qvel[v + 1],
-                "vz_m_s": qvel[v + 2],
-                "gimbal_joint_yaw_rad": qpos[uav.gimbal_yaw_qpos_adr],
-                "gimbal_joint_pitch_rad": qpos[uav.gimbal_pitch_qpos_adr],
-                "gimbal_yaw_rad": gimbal_world_yaw(state),
-                "mode": sim.controllers[i].mode.value,
-                "clearance_m": clearance[i],
-                "segment": segment,
-            }
-            if uav.name in frustum:
-                row["view_distance_m"] = frustum[uav.name]
-            if trajectory is not None:
-                for key, vec in (("sp", trajectory.position_m), ("sp_v", trajectory.velocity_m_s)):
-                    if vec is not None:
-                        row[f"{key}_x"], row[f"{key}_y"], row[f"{key}_z"] = vec
-                row["sp_yaw_rad"] = trajectory.yaw_rad
-                row["gimbal_sp_yaw_rad"] = gimbal.yaw_rad
-                row["gimbal_sp_pitch_rad"] = gimbal.pitch_rad
-            mpc_name = self.names.mpc[i]
-            if mpc_name in plans:
-                plan = plans[mpc_name]
-                row.update(plan_columns(plan.positions_m, plan.start_time_s))
-            if uav.name in self._last_solve:
-                row.update(cost_columns(*self._last_solve[uav.name]))
-            self.log.add(uav.name, row)
-        self.timing["logging_s"] += time.perf_counter() - started
 
     def _frame(self, sim: Simulation) -> None:
         video = self.video
@@ -524,7 +327,7 @@ class MissionRun:
         positions = np.array([sim.data.xpos[u.body_id] for u in self.fleet.uavs])
         axis = optical_axis(sim.data, self.leader.camera_id)
         pixels = video.capture(sim.data, overlay, positions.mean(0), math.atan2(axis[1], axis[0]))
-        self.metrics.add_frame(t, self.mission.path.segment_index_at(t), pixels)
+        self.sampler.metrics.add_frame(t, self.mission.path.segment_index_at(t), pixels)
         if self.rerun is not None and video.last_frame is not None:
             self.rerun.log_frame(t, video.last_frame)
 
@@ -610,9 +413,36 @@ class MissionRun:
             )
 
     def _finish(self, status: str, reason: str, wall_s: float, started_utc: str) -> RunResult:
-        from lightcrew.run.outputs import finish_outputs
-
-        return finish_outputs(self, status, reason, wall_s, started_utc)
+        """Hand what the flight left to :func:`finish_outputs`, which writes every output."""
+        sim = self.sim
+        flown = FlownRun(
+            mission=self.mission,
+            scene=self.scene,
+            seed=self.seed,
+            config=self.config,
+            exit_status=status,
+            exit_reason=reason,
+            started_utc=started_utc,
+            wall_s=wall_s,
+            sim_time_s=sim.time_s,
+            steps=sim.tick,
+            model=self.model,
+            data=sim.data,
+            uav_names=self.names.fleet,
+            obstacle_map=self.obstacle_map,
+            flight=self.sampler.metrics.summary(),
+            log=self.sampler.log,
+            tracking_cost=self.tracking_cost,
+            mpc=MpcSummary.of(self.step_results, self.mpc.counters.by_status),
+            events=tuple(self.events()),
+            faults_injected=self.faults.injected,
+            lighting_states=self.lighting.states,
+            goal_distance_m=self.goal_distance_m(),
+            timing=FlightTiming(**self.timing),
+            video=self.video,
+            rerun=self.rerun,
+        )
+        return finish_outputs(flown)
 
 
 def run_mission(
@@ -629,4 +459,4 @@ def run_mission(
     return MissionRun(mission, scene, scene_model, config).run()
 
 
-__all__ = ["MissionRun", "RunResult", "run_mission", "write_metrics"]
+__all__ = ["MissionRun", "RunResult", "run_mission"]

@@ -1,0 +1,76 @@
+"""The formation's per-segment tables (segment × role), so the followers' desired positions
+along a leader plan (``../shared/method.md`` §5) are fancy indexing and one vectorised call."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from lightcrew.controllers.formation import (
+    FormationGeometry,
+    desired_light_positions_along,
+    role_angle_rad,
+    role_illuminance_lux,
+)
+from lightcrew.controllers.plans import Plan
+from lightcrew.controllers.reference import MissionReference
+
+
+class FormationTables:
+    """Role angle χ, elevation and illuminance per segment and follower, and each segment's
+    OoI normal and light distance bounds, for ``roles`` flown along ``reference``."""
+
+    def __init__(
+        self,
+        reference: MissionReference,
+        roles: Sequence[str],
+        geometry: FormationGeometry,
+        intensity_cd: float,
+        distance_offsets_m: np.ndarray,
+    ) -> None:
+        self.geometry = geometry
+        self.intensity_cd = intensity_cd
+        self.distance_offsets_m = distance_offsets_m
+        self.rebuild(reference, roles)
+
+    def rebuild(self, reference: MissionReference, roles: Sequence[str]) -> None:
+        """The tables for another reference (a perceived map) or other roles (a takeover)."""
+        self.reference = reference
+        segments = reference.segments
+        self.roles = tuple(roles)
+        self._seg_normal = np.array([s.ooi_normal for s in segments], dtype=float)
+        self._seg_min = np.array([s.light_distance_min_m for s in segments])
+        self._seg_max = np.array([s.light_distance_max_m for s in segments])
+        shape = (len(segments), max(len(roles), 1))
+        self._chi = np.zeros(shape)
+        self._elevation = np.zeros(shape)
+        self._lux = np.ones(shape)
+        for i, s in enumerate(segments):
+            for j, role in enumerate(roles):
+                self._chi[i, j] = role_angle_rad(role, s.technique, self.geometry)
+                if role == "back":
+                    self._elevation[i, j] = math.radians(self.geometry.back_elevation_deg)
+                self._lux[i, j] = role_illuminance_lux(role, s.target_lux, s.key_fill_ratio)
+
+    def desired_positions_all(self, leader_plan: Plan, ooi_targets_m: np.ndarray) -> np.ndarray:
+        """p_j,d(k) of every follower along the leader's plan, whose transition points look at
+        ``ooi_targets_m`` (N, 3), vectorised, (F, N, 3) m."""
+        count = len(self.roles)
+        segment = self.reference.segment_indices(leader_plan.times_s)
+        n = len(segment)
+        offsets = np.repeat(self.distance_offsets_m, n)
+        positions = desired_light_positions_along(
+            np.tile(leader_plan.positions_m, (count, 1)),
+            np.tile(ooi_targets_m, (count, 1)),
+            np.tile(self._seg_normal[segment], (count, 1)),
+            self._chi[segment, :count].T.ravel(),
+            self._elevation[segment, :count].T.ravel(),
+            self._lux[segment, :count].T.ravel(),
+            np.tile(self._seg_min[segment], count) + offsets,
+            np.tile(self._seg_max[segment], count) + offsets,
+            self.intensity_cd,
+            self.geometry.light_height_offset_m,
+        )
+        return positions.reshape(count, n, 3)
