@@ -34,6 +34,7 @@ from lightcrew.controllers.crew import CrewMonitor, PlanExchange
 from lightcrew.controllers.crew_policy import FailureBrake, InjectedFailures, takeover_roles
 from lightcrew.controllers.crew_status import LEADER, CrewEvent, CrewStatus
 from lightcrew.controllers.formation_tables import FormationTables
+from lightcrew.controllers.guidance import FormationGuide
 from lightcrew.controllers.mpc_obstacles import obstacle_slots_for
 from lightcrew.controllers.mpc_setup import (
     FormationSetup,
@@ -75,6 +76,7 @@ class FormationMPC:
         solver: SolverSetup | None = None,
         *,
         rng: np.random.Generator | None = None,
+        guide: FormationGuide | None = None,
     ) -> None:
         formation = FormationSetup() if formation is None else formation
         solver = SolverSetup() if solver is None else solver
@@ -113,6 +115,9 @@ class FormationMPC:
         self._others_buffer = np.full((self.solvers.slots, n, 3), FAR_AWAY_M)
         self._near_obstacles: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._step_targets: tuple[float, np.ndarray] = (math.nan, np.zeros((n, 3)))
+        self.guide = guide
+        """Place repair and routes above the paper's problems (:mod:`.guidance`); None: the
+        paper's references as they are."""
         self.solve_log: list | None = None
         """Set to a list to collect ``(CheckedSolver, x0, p, lbx, ubx, kept outcome)`` per solve
         (benchmarks re-solve them with IPOPT); None (default) records nothing."""
@@ -331,6 +336,8 @@ class FormationMPC:
         extra_solver_ms = 0.0  # solves that are not a result of their own (intended heading)
         if LEADER not in halted:
             expert = self.reference.expert_positions(times)
+            if self.guide is not None:
+                expert = self.guide.leader_reference(leader_state.position_m, expert, time_s)
             solvers.leader.set("expert_path", expert)
             solvers.leader.set("ooi_target", self._step_targets[1])
             plan, outcome, warm = self._solve_position(
@@ -361,6 +368,10 @@ class FormationMPC:
                 continue
             solver = solvers.followers[j]
             desired = self.desired_positions(j, camera)
+            if self.guide is not None:
+                desired = self.guide.follower_reference(
+                    name, states[name].position_m, desired, self._step_targets[1][-1], time_s
+                )
             solver.set("desired_position", desired)
             solver.set("camera_position", camera.positions_m)
             solver.set("camera_yaw", camera.gimbal_yaw_rad)
@@ -375,6 +386,10 @@ class FormationMPC:
             results.append(_result(name, "light_heading", outcome))
             self.plans[name] = f_plan
             self._publish(name, f_plan, time_s)
+        if self.guide is not None:
+            for event in self.guide.events:
+                self.crew.record(*event)
+            self.guide.events.clear()
         solver_ms = sum(r.solve_time_ms for r in results) + extra_solver_ms
         total_ms = (time.perf_counter() - started) * 1e3
         return StepResult(time_s, dict(self.plans), tuple(results), solver_ms, total_ms - solver_ms)

@@ -223,11 +223,14 @@ def _event_fields(event) -> tuple[float, str | None, str, str]:
     return float(event.t_s), event.uav, str(event.kind), str(event.detail or "")
 
 
-def flight_from_run_folder(run_dir: str | Path, mission: Mission) -> FlightSeries:
+def flight_from_run_folder(
+    run_dir: str | Path, mission: Mission, events: Iterable[Any] | None = None
+) -> FlightSeries:
     """The gate's :class:`FlightSeries` from a finished run folder: the trajectory tables
     (``leader`` and one per follower role) through the airframes' kinematics, the roles from
     metrics.json's ``events`` (each light its own role when there is no metrics.json), the
-    intensities from an ``intensity_cd`` column where the tables have one (else modelled)."""
+    intensities from an ``intensity_cd`` column where the tables have one (else modelled).
+    ``events``: the run's events when metrics.json is not written yet (a run in progress)."""
     folder = Path(run_dir)
     leader = read_trajectory(folder, LEADER)
     followers = list(dict.fromkeys(mission.formation.followers))
@@ -256,8 +259,11 @@ def flight_from_run_folder(run_dir: str | Path, mission: Mission) -> FlightSerie
             table["intensity_cd"].to_numpy(float)[:count] if "intensity_cd" in table else None
         )
         lights.append(LightTrack(name, position, direction, intensity))
-    metrics_path = folder / "metrics.json"
-    events = json.loads(metrics_path.read_text()).get("events", []) if metrics_path.exists() else []
+    if events is None:
+        metrics_path = folder / "metrics.json"
+        events = (
+            json.loads(metrics_path.read_text()).get("events", []) if metrics_path.exists() else []
+        )
     roles = roles_from_events(followers, time, events)
     return FlightSeries(time, camera, tuple(lights), roles)
 

@@ -25,7 +25,7 @@ import imageio.v2 as imageio
 import mujoco
 import numpy as np
 
-from lightcrew.sim.render import make_renderer
+from lightcrew.sim.render import RENDERER_KINDS, make_renderer
 
 OVERVIEW_DISTANCE_M = 6.0
 OVERVIEW_ELEVATION_DEG = -30.0
@@ -42,6 +42,8 @@ class VideoConfig:
     ``overview``: also render ``overview.mp4`` from a third-person camera following the
     formation (rendered without shadows: half the cost). ``max_frames``: stop recording after
     this many frames (None: the whole run). ``shadow_size``: shadow-map resolution, px.
+    ``renderer``: ``"classic"`` (MuJoCo's OpenGL renderer) or ``"filament"`` (physically based,
+    tone-mapped, at the leader camera's exposure; ``sim/render_filament.py``).
     """
 
     width: int = 640
@@ -50,8 +52,13 @@ class VideoConfig:
     overview: bool = True
     max_frames: int | None = None
     shadow_size: int = 1024
+    renderer: str = "classic"
 
     def __post_init__(self) -> None:
+        if self.renderer not in RENDERER_KINDS:
+            raise ValueError(
+                f"video renderer must be one of {', '.join(RENDERER_KINDS)}, got {self.renderer!r}"
+            )
         if self.width <= 0 or self.height <= 0 or self.width % 2 or self.height % 2:
             raise ValueError(
                 f"video size must be positive and even, got {self.width}x{self.height}"
@@ -116,7 +123,7 @@ class RunVideo:
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, config.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, config.height)
         model.vis.quality.shadowsize = config.shadow_size
-        self.renderer = make_renderer(model, config.width, config.height)
+        self.renderer = make_renderer(model, config.width, config.height, kind=config.renderer)
         self._follower_geoms = np.zeros(model.ngeom, dtype=bool)
         self._follower_geoms[list(follower_geoms)] = True
         out_dir.mkdir(parents=True, exist_ok=True)

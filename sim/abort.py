@@ -2,7 +2,9 @@
 
 ``completed``: the expert path and the hold were flown and the leader ended within
 ``goal_tolerance_m`` of the path's last waypoint; ``goal_missed``: flown to the end, but the
-leader is farther than that (the formation got stuck). Otherwise the first abort wins:
+leader is farther than that (the formation got stuck); ``cut_short``: ``--duration`` ended the
+flight before the mission's end (flown as asked, not completed). Otherwise the first abort
+wins:
 
 - ``collision``: a UAV geom touched anything (scene or another UAV);
 - ``nan``: the simulation state is not finite, or MuJoCo flagged an unstable acceleration;
@@ -23,6 +25,7 @@ import numpy as np
 EXIT_STATUSES = (
     "completed",
     "goal_missed",
+    "cut_short",
     "collision",
     "nan",
     "fly_away",

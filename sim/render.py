@@ -88,7 +88,9 @@ class FrameRenderer(Protocol):
     width: int
     height: int
 
-    def update_scene(self, data: mujoco.MjData, camera: Any = -1, scene_option: Any = None) -> None: ...
+    def update_scene(
+        self, data: mujoco.MjData, camera: Any = -1, scene_option: Any = None
+    ) -> None: ...
 
     def render(self, out: np.ndarray | None = None) -> np.ndarray: ...
 

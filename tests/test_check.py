@@ -9,12 +9,22 @@ import pytest
 
 from lightcrew.cli import main
 from lightcrew.commands.check import COLUMNS, format_table, verdict
+from lightcrew.evaluation.gate_types import RoleHeld, SegmentHeld
 
 
-def _metrics(completed=True, exit_status="completed", collisions=0, fov_intrusion_s=0.0):
+def _metrics(
+    completed=True, exit_status="completed", collisions=0, fov_intrusion_s=0.0, lighting_held=()
+):
     """The fields of a RunMetrics the verdict reads."""
     flight = SimpleNamespace(collisions=collisions, fov_intrusion_s=fov_intrusion_s)
-    return SimpleNamespace(completed=completed, exit_status=exit_status, flight=flight)
+    return SimpleNamespace(
+        completed=completed, exit_status=exit_status, flight=flight, lighting_held=lighting_held
+    )
+
+
+def _held(lost: bool, reason: str | None, explained: bool = False) -> SegmentHeld:
+    role = RoleHeld("key", 0.2 if lost else 0.95, 30.0, 35.0, 6.0, 12.0 if lost else 0.0)
+    return SegmentHeld(0, "statue", "three_point", {"key": role}, lost, reason, explained=explained)
 
 
 def test_verdict_fails_on_collision_intrusion_or_abort():
@@ -24,6 +34,17 @@ def test_verdict_fails_on_collision_intrusion_or_abort():
     assert verdict(_metrics(completed=False, exit_status="timeout")) == "timeout"
     # An abort by collision is reported once, not twice.
     assert verdict(_metrics(completed=False, exit_status="collision", collisions=1)) == "collision"
+
+
+def test_verdict_fails_on_a_lost_shot_unless_a_fault_explains_it_or_safety_only():
+    lost = _held(True, "key: lit 20 % < 80 % (blocked 12.0 s, behind obstacle_pier)")
+    explained = _held(
+        True, "key: lit 20 % < 80 %, explained by fault follower_stop:key@10 s", explained=True
+    )
+    assert verdict(_metrics(lighting_held=(lost,))) == "shot lost"
+    assert verdict(_metrics(lighting_held=(lost,)), safety_only=True) == "ok"
+    assert verdict(_metrics(lighting_held=(explained,))) == "ok"
+    assert verdict(_metrics(lighting_held=(_held(False, None),))) == "ok"
 
 
 def test_table_has_one_aligned_row_per_run():

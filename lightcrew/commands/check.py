@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lightcrew.commands import input_path
-from lightcrew.commands.run import add_fault_argument
+from lightcrew.commands.run import add_fault_argument, add_guidance_argument
 from lightcrew.errors import InputError
+from lightcrew.evaluation.gate_mission import unexplained_losses
 
 if TYPE_CHECKING:
     from lightcrew.run.results import RunMetrics
@@ -73,11 +74,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--workers", type=int, default=1, help="runs in parallel, one process each (1)"
     )
     add_fault_argument(parser)
+    add_guidance_argument(parser)
+    parser.add_argument(
+        "--safety-only",
+        action="store_true",
+        help="gate flight safety only (collisions, view intrusion, completion), not whether "
+        "each shot was lit (the lighting gate, docs/outputs.md)",
+    )
     parser.set_defaults(handler=run)
 
 
-def verdict(metrics: RunMetrics) -> str:
-    """``ok`` or the reasons a run fails the check, comma-separated."""
+def verdict(metrics: RunMetrics, safety_only: bool = False) -> str:
+    """``ok`` or the reasons a run fails the check, comma-separated: not completed, a
+    collision, a follower in the camera's view, or (unless ``safety_only``) a shot the lighting
+    gate lost that no injected fault explains."""
     reasons = []
     if not metrics.completed:
         reasons.append(metrics.exit_status)
@@ -85,22 +95,27 @@ def verdict(metrics: RunMetrics) -> str:
         reasons.append("collision")
     if (metrics.flight.fov_intrusion_s or 0.0) > 0.0:
         reasons.append("view intrusion")
+    if not safety_only and unexplained_losses(metrics.lighting_held):
+        reasons.append("shot lost")
     return ", ".join(dict.fromkeys(reasons)) or "ok"
 
 
-def summary_line(flown: list[RunMetrics]) -> str:
+def summary_line(flown: list[RunMetrics], safety_only: bool = False) -> str:
     """Success rate and the worst margins over all runs (hull clearances, m)."""
 
     def worst(values) -> str:
         values = [v for v in values if v is not None]
         return f"{min(values):.3f}" if values else "-"
 
-    passed = sum(verdict(m) == "ok" for m in flown)
+    passed = sum(verdict(m, safety_only) == "ok" for m in flown)
+    segments = [h for m in flown for h in m.lighting_held]
+    lit = sum(not h.shot_lost for h in segments)
     view = [min(m.flight.min_frustum_distance_m.values(), default=None) for m in flown]
     return (
         f"runs {len(flown)}, passed {passed} ({100.0 * passed / max(len(flown), 1):.0f} %); "
         f"worst clearance {worst(m.flight.min_clearance_m for m in flown)} m, separation "
-        f"{worst(m.flight.min_separation_m for m in flown)} m, view distance {worst(view)} m"
+        f"{worst(m.flight.min_separation_m for m in flown)} m, view distance {worst(view)} m; "
+        f"shots lit {lit} of {len(segments)}"
     )
 
 
@@ -166,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
                 timeout_s=args.timeout,
                 duration_s=args.duration,
                 scoring=args.score,
+                guidance=not args.no_guidance,
             )
             jobs.append((mission, seed, config))
     if args.workers == 1 or len(jobs) == 1:
@@ -179,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
     rows, failed, flown = [], False, []
     for (mission, seed, _), m in zip(jobs, results, strict=True):
         flown.append(m)
-        result = verdict(m)
+        result = verdict(m, args.safety_only)
         failed |= result != "ok"
         rows.append(
             [
@@ -199,9 +215,11 @@ def run(args: argparse.Namespace) -> int:
             ]
         )
         print(f"{mission.stem} seed {seed}: {m.exit_status}, {result}", flush=True)
+        for reason in unexplained_losses(m.lighting_held):
+            print(f"  shot lost: {reason}", flush=True)
     print()
     print(format_table(rows))
-    print(summary_line(flown))
+    print(summary_line(flown, args.safety_only))
     print("check:", "FAILED" if failed else "passed")
     return 1 if failed else 0
 

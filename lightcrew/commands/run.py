@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import errno
+from dataclasses import replace
 from pathlib import Path
 
 from lightcrew.commands import input_path
 from lightcrew.errors import InputError
 
-EXIT_CODES = {"completed": 0, "interrupted": 130}
-"""Process exit status per run exit status; any abort (collision, nan, ...) exits 1."""
+EXIT_CODES = {"completed": 0, "cut_short": 0, "interrupted": 130}
+"""Process exit status per run exit status; any abort (collision, nan, ...) exits 1. A run cut
+short by ``--duration`` flew what was asked (0) but is not ``completed`` in metrics.json."""
 
 
 def add_video_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +42,14 @@ def add_fault_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_guidance_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--no-guidance",
+        action="store_true",
+        help="fly the paper's MPC alone: no place repair, no routes round obstacles (docs/mpc.md)",
+    )
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "run",
@@ -57,7 +68,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "mission", nargs="?", default=None, type=input_path, help="mission .toml (default: tour)"
     )
-    parser.add_argument("--out", type=Path, default=Path("runs/latest"), help="output folder")
+    parser.add_argument(
+        "--out",
+        type=output_path,
+        default=None,
+        help="output folder; must be new or empty unless --overwrite (default: runs/latest, "
+        "replaced by every run)",
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier run in --out whole (never mixed with this run's files)",
+    )
     parser.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
     parser.add_argument("--no-video", action="store_true", help="no preview/overview videos")
     parser.add_argument(
@@ -65,6 +87,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="skip the light scores (renders at the end of the run): flight metrics only",
     )
+    add_guidance_argument(parser)
     parser.add_argument("--rerun", action="store_true", help="also write recording.rrd")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--duration", type=float, default=None, help="fly only this many sim s")
@@ -105,12 +128,18 @@ def video_config(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from lightcrew.paths import default_mission
     from lightcrew.run.config import RunConfig
+    from lightcrew.run.out_dir import RunFolder, check_output_folder, out_of_space_error
     from lightcrew.run.runner import run_mission
+    from lightcrew.run.signals import EXIT_CODES as SIGNAL_EXIT_CODES
+    from lightcrew.run.signals import STOP
 
     mission = args.mission if args.mission is not None else default_mission()
+    out = args.out if args.out is not None else DEFAULT_OUT
+    overwrite = args.overwrite or args.out is None
+    check_output_folder(out, overwrite=overwrite)  # before the mission loads and flies
     try:
         config = RunConfig(
-            out_dir=args.out,
+            out_dir=out,
             seed=args.seed,
             video=video_config(args),
             rerun=args.rerun,
@@ -119,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             timeout_s=args.timeout,
             trajectory_format="csv" if args.csv else "parquet",
             scoring=not args.no_scoring,
+            guidance=not args.no_guidance,
         )
     except ValueError as error:
         raise InputError(
@@ -127,12 +157,49 @@ def run(args: argparse.Namespace) -> int:
             str(error),
             "use a seed >= 0 and positive durations",
         ) from None
-    result = run_mission(mission, config, args.fault)
+    expected = estimate_output_bytes(config)
+    with RunFolder(out, overwrite=overwrite, expected_bytes=expected) as folder, STOP.installed():
+        try:
+            result = run_mission(mission, replace(config, out_dir=folder.staging), args.fault)
+        except OSError as error:
+            if error.errno not in (errno.ENOSPC, errno.EACCES, errno.EROFS, errno.EDQUOT):
+                raise
+            raise out_of_space_error(
+                out, error, "What was written is kept there, marked partial where it could be."
+            ) from None
+        folder.commit()
+    result = replace(result, out_dir=out)
     m, flight = result.metrics, result.metrics.flight
     print(
         f"{m.mission}: {result.exit_status} ({result.reason}); sim {m.sim_time_s:.1f} s, "
         f"RTF {m.realtime_factor}, collisions {flight.collisions}, "
         f"min clearance {flight.min_clearance_m} m, fov intrusion {flight.fov_intrusion_s} s"
     )
+    for held in m.lighting_held:
+        print(held.line())
     print(f"outputs in {result.out_dir}")
+    if STOP.signal is not None:
+        return SIGNAL_EXIT_CODES[STOP.signal]
     return EXIT_CODES.get(result.exit_status, 1)
+
+
+DEFAULT_OUT = Path("runs/latest")
+"""Where ``lightcrew run`` writes without ``--out``: replaced whole by every such run."""
+
+
+def output_path(text: str) -> Path:
+    """argparse ``type`` of ``--out``: an empty path is a usage error (``Path("")`` is the
+    current folder, and a run must never scatter its files there)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty path: give a folder, e.g. --out runs/NAME")
+    return Path(text)
+
+
+def estimate_output_bytes(config) -> int:
+    """A rough upper estimate of a run's outputs, bytes (for the free-space check): tables
+    and plots a few MB, each video frame ~30 kB."""
+    size = 20_000_000
+    if config.video is not None:
+        frames = config.video.max_frames or 600 * config.video.fps  # a 10-minute mission
+        size += int(frames * 2 * 30_000 * (config.video.width * config.video.height) / 307_200)
+    return size

@@ -19,8 +19,10 @@ import numpy as np
 from lightcrew.controllers.crew_status import uav_names
 from lightcrew.controllers.formation import role_angle_rad
 from lightcrew.controllers.formation_mpc import FormationMPC, FormationSetup
+from lightcrew.controllers.guidance import FormationGuide, GuidanceParams
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.reference import LightingSegment, MissionReference
+from lightcrew.controllers.route_graph import scene_route_graph
 from lightcrew.evaluation.preflight_geometry import planned_frame
 from lightcrew.mission.loader import Mission
 from lightcrew.paths import quadrotor_xml
@@ -101,11 +103,13 @@ def build_mpc(
     scene: SceneInfo,
     obstacle_map: ObstacleMap,
     rng: np.random.Generator | None = None,
+    guided: bool = True,
 ) -> FormationMPC:
     """The formation MPC of the mission (its MPCParams, roles, lights and camera) avoiding
     ``obstacle_map`` (the scene's obstacles, ``ObstacleMap.from_model``: the floor and ceiling
     are the MPC's own height limits, ``FormationSetup.height_limits_m``, from the scene's
-    interior); ``rng`` draws the plan exchange's faults (lost messages, neighbour noise)."""
+    interior); ``rng`` draws the plan exchange's faults (lost messages, neighbour noise).
+    ``guided``: with place repair and routes on the scene's free space (:func:`build_guide`)."""
     formation = mission.formation
     setup = FormationSetup(
         follower_roles=formation.followers,
@@ -117,7 +121,25 @@ def build_mpc(
         height_limits_m=(float(scene.interior_min_m[2]), float(scene.interior_max_m[2])),
     )
     reference = mission_reference(mission, scene)
-    return FormationMPC(mission.mpc, obstacle_map, reference, setup, rng=rng)
+    guide = build_guide(mission, scene, obstacle_map) if guided else None
+    return FormationMPC(mission.mpc, obstacle_map, reference, setup, rng=rng, guide=guide)
+
+
+def build_guide(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> FormationGuide:
+    """The crew's guidance (controllers/guidance.py) on the scene's route graph at the MPC's
+    hard clearance r_a, inside the interior and its height margins."""
+    p = mission.mpc
+    graph = scene_route_graph(scene, obstacle_map, p.r_a_m, height_margin_m=p.height_margin_m)
+    lift = np.array([0.0, 0.0, p.height_margin_m])
+    low = np.asarray(scene.interior_min_m, dtype=float) + lift
+    high = np.asarray(scene.interior_max_m, dtype=float) - lift
+    place = min(p.r_a_m + PLACE_MARGIN_M, 0.5 * (p.r_a_m + p.r_s_m))
+    return FormationGuide(graph, low, high, p.step_s, GuidanceParams(place_clearance_m=place))
+
+
+PLACE_MARGIN_M = 0.1
+"""A light's place keeps r_a plus this from obstacles (at most halfway to r_s), m: close to the
+hard limit, so raking lights may still hug their wall."""
 
 
 START_BEHIND_M = (1.5, 2.5, 0.5, 3.5)

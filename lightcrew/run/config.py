@@ -10,8 +10,6 @@ from lightcrew.evaluation.video import VideoConfig
 from lightcrew.mission.types import MAX_SEED
 from lightcrew.sim.abort import AbortLimits
 
-"""Largest seed accepted (numpy's generators take any int; a bound keeps files sane)."""
-
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -25,6 +23,8 @@ class RunConfig:
     trajectory_format: ``parquet`` or ``csv``. scoring: render and score the light on each
     segment's OoI (``lighting`` in metrics.json, contact sheets, ``plots/lighting.png`` when
     ``plots``); needs offscreen GL. False (``--no-scoring``): flight metrics only.
+    guidance: place repair and routes above the paper's MPC (controllers/guidance.py); False
+    (``--no-guidance``): the paper's references as they are.
     """
 
     out_dir: Path
@@ -39,6 +39,7 @@ class RunConfig:
     trajectory_format: str = "parquet"
     scoring: bool = True
     limits: AbortLimits = field(default_factory=AbortLimits)
+    guidance: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out_dir", Path(self.out_dir))

@@ -18,15 +18,19 @@ estimator, the flight controllers and the loop itself).
 from __future__ import annotations
 
 import copy
+import logging
 import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
+from lightcrew.evaluation.gate_folder import flight_from_run_folder
+from lightcrew.evaluation.gate_mission import lighting_gate_for_mission
 from lightcrew.evaluation.lighting_run import score_run_lighting
 from lightcrew.evaluation.metrics_json import write_metrics
 from lightcrew.evaluation.plots import plot_costs, plot_trajectories
@@ -58,6 +62,7 @@ if TYPE_CHECKING:
     from lightcrew.run.faults import RunEvent
     from lightcrew.sim.scene import SceneInfo
 
+LOGGER = logging.getLogger(__name__)
 PHYSICS_CALIBRATION_STEPS = 500
 
 
@@ -194,6 +199,11 @@ def finish_outputs(run: FlownRun) -> RunResult:
         outputs.append("recording.rrd")
     traj_paths = run.log.write(config.out_dir / "trajectories", config.trajectory_format)
     outputs += [str(p.relative_to(config.out_dir)) for p in traj_paths]
+    # The lighting gate from what was flown (the tables just written, the run's events).
+    flown = flight_from_run_folder(config.out_dir, run.mission, events=run.events)
+    lighting_held = lighting_gate_for_mission(
+        run.mission, run.scene, flown, run.obstacle_map, faults=run.mission.faults
+    )
     if config.plots:
         outputs += [str(p.relative_to(config.out_dir)) for p in _write_plots(run)]
     lit = None
@@ -256,6 +266,7 @@ def finish_outputs(run: FlownRun) -> RunResult:
         realtime_factor=round(run.sim_time_s / run.wall_s, 3) if run.wall_s > 0 else None,
         flight=run.flight,
         lighting=lighting,
+        lighting_held=lighting_held,
         min_origin_clearance_m=origin_clearance_m,
         final_goal_distance_m=round(run.goal_distance_m, 6),
         r_a_m=params.r_a_m,
@@ -273,7 +284,21 @@ def finish_outputs(run: FlownRun) -> RunResult:
         timing=timing,
     )
     write_metrics(config.out_dir / "metrics.json", to_json(metrics))
+    _write_report(config.out_dir)
     return RunResult(metrics, config.out_dir)
+
+
+def _write_report(out_dir: Path) -> None:
+    """report.html from the files just written; a report that fails never costs the run (the
+    failure is logged and ``lightcrew report DIR`` rebuilds it)."""
+    from lightcrew.evaluation.report import write_run_report
+
+    try:
+        write_run_report(out_dir)
+    except Exception as error:
+        LOGGER.warning(
+            "report.html not written (%s); rebuild it with: lightcrew report %s", error, out_dir
+        )
 
 
 OUT_OF_FORMATION = {"mpc_halted", "lost_plan_timeout", "lost_off_plan", "brake", "emergency_land"}

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from lightcrew.evaluation.flight_metrics import FlightSummary, SegmentGeometry
+from lightcrew.evaluation.gate_types import SegmentHeld
 from lightcrew.evaluation.metrics_json import SCHEMA_VERSION, jsonable
 
 if TYPE_CHECKING:
@@ -178,7 +179,8 @@ class RunMetrics:
     Times in s (``sim_time_s``, ``planned_time_s`` to the µs, ``wall_time_s`` to the ms),
     distances in m; ``realtime_factor`` is None when no wall time passed. ``flight``: the flight
     fields (:class:`~lightcrew.evaluation.flight_metrics.FlightSummary`; their ``lighting`` is
-    in ``lighting`` here, with the crew and the scores). ``lighting_dose_by_ooi``: None when not
+    in ``lighting`` here, with the crew and the scores). ``lighting_held``: the lighting gate
+    per segment (:mod:`lightcrew.evaluation.lighting_gate`). ``lighting_dose_by_ooi``: None when not
     scored. ``outputs``: the files written, relative to the output folder, sorted.
     """
 
@@ -195,6 +197,7 @@ class RunMetrics:
     realtime_factor: float | None
     flight: FlightSummary
     lighting: tuple[LightingEntry, ...]
+    lighting_held: tuple[SegmentHeld, ...]
     min_origin_clearance_m: float | None
     final_goal_distance_m: float
     r_a_m: float
@@ -211,6 +214,11 @@ class RunMetrics:
     @property
     def completed(self) -> bool:
         return self.exit_status == "completed"
+
+    @property
+    def shots_lost(self) -> tuple[SegmentHeld, ...]:
+        """The segments whose shot the lighting gate lost (explained by a fault or not)."""
+        return tuple(h for h in self.lighting_held if h.shot_lost)
 
 
 @dataclass(frozen=True)
@@ -267,6 +275,7 @@ def to_json(metrics: RunMetrics) -> dict[str, Any]:
         "heading_rmse_deg": flight.heading_rmse_deg,
         "fc_tracking_error_m": _fields(flight.fc_tracking_error_m),
         "lighting": [_lighting(entry) for entry in m.lighting],
+        "lighting_held": [held.to_json() for held in m.lighting_held],
         "min_origin_clearance_m": m.min_origin_clearance_m,
         "final_goal_distance_m": m.final_goal_distance_m,
         "r_a_m": m.r_a_m,

@@ -46,6 +46,7 @@ from lightcrew.run.config import RunConfig
 from lightcrew.run.faults import FaultInjector, RunEvent
 from lightcrew.run.outputs import FlownRun, finish_outputs
 from lightcrew.run.results import TASK_TIMING_KEYS, FlightTiming, MpcSummary, RunResult
+from lightcrew.run.signals import STOP
 from lightcrew.sim.abort import RunAbortError, check_finite, check_fly_away
 from lightcrew.sim.fleet import Fleet
 from lightcrew.sim.flight_controller import Mode
@@ -82,7 +83,11 @@ class MissionRun:
         started = time.perf_counter()
         self.obstacle_map = ObstacleMap.from_model(scene_model)  # height limits: the MPC's own
         self.mpc = build_mpc(
-            mission, scene, self.obstacle_map, rng=np.random.default_rng([self.seed, 1])
+            mission,
+            scene,
+            self.obstacle_map,
+            rng=np.random.default_rng([self.seed, 1]),
+            guided=config.guidance,
         )
         self.crew = self.mpc.crew
         """Who flies in the formation now: the MPC, the faults and the runner read this one."""
@@ -380,12 +385,22 @@ class MissionRun:
                     refresh=False,
                 )
                 progress.refresh()
+                if STOP.requested:
+                    raise RunAbortError(
+                        "interrupted", f"{STOP.describe()} at t = {sim.time_s:.2f} s"
+                    )
                 if config.timeout_s is not None and elapsed > config.timeout_s:
                     raise RunAbortError(
                         "timeout", f"wall-clock budget {config.timeout_s:g} s spent"
                     )
-            if config.duration_s is None:
+            if config.duration_s is None or config.duration_s >= self.mission.end_time_s:
                 self._check_goal()
+            else:  # cut short on request: flown as asked, but the mission is not done
+                status = "cut_short"
+                reason = (
+                    f"--duration {config.duration_s:g} s flown of the mission's "
+                    f"{self.mission.end_time_s:g} s"
+                )
         except RunAbortError as abort:
             status, reason = abort.status, abort.reason
         except KeyboardInterrupt:
