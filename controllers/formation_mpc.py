@@ -18,6 +18,10 @@ preallocated, constant blocks written once: each step writes only the changing s
 :mod:`~lightcrew.controllers.warm_start` the warm starts and the relaxed retry;
 :mod:`~lightcrew.controllers.crew_policy` the reactions to faults, recorded in the crew's
 :class:`~lightcrew.controllers.crew_status.CrewStatus` (:attr:`FormationMPC.crew`).
+
+One piece (over 400 lines): the step and its position and heading solves share the plans, the
+team view and the solvers' parameter buffers; split, each part would take them all as
+arguments.
 """
 
 from __future__ import annotations

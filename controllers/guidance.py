@@ -39,9 +39,11 @@ class GuidanceParams:
 
     speed_m_s: float = 0.8
     """Speed along a route at which the reference moves ahead of the UAV."""
-    place_clearance_m: float = 1.5
-    """A light's place must keep this much from every obstacle (body origin)."""
-    angle_search_deg: tuple[float, ...] = (0.0, 5.0, -5.0, 10.0, -10.0)
+    place_clearances_m: tuple[float, ...] = (2.0, 1.5, 1.1)
+    """A light's place keeps this much from every obstacle (body origin), m: the first level
+    at which a place is found wins (the MPC's barrier distance r_s first, where it does not push
+    the light off its place, then closer, down to just outside the hard limit r_a)."""
+    angle_search_deg: tuple[float, ...] = (0.0, 4.0, -4.0, 8.0, -8.0, 12.0, -12.0)
     distance_scales: tuple[float, ...] = (1.0, 0.85, 1.15, 0.7, 1.3)
     height_shifts_m: tuple[float, ...] = (0.0, 0.5, -0.5, 1.0)
     sight_skip_m: float = 0.6
@@ -113,11 +115,16 @@ class FormationGuide:
         ends = places + rel * (keep / np.maximum(length, 1e-9))[:, None]
         return self.graph.lines_are_clear(places, ends, self.params.sight_clearance_m)
 
-    def place_ok(self, places: np.ndarray, target_m: np.ndarray) -> np.ndarray:
-        """Which of ``places`` (K, 3) are usable light places for ``target_m`` (module doc)."""
+    def place_ok(
+        self, places: np.ndarray, target_m: np.ndarray, clearance_m: float | None = None
+    ) -> np.ndarray:
+        """Which of ``places`` (K, 3) are usable light places for ``target_m`` (module doc),
+        clear by ``clearance_m`` (default: the first, largest level)."""
         places = np.atleast_2d(places)
+        if clearance_m is None:
+            clearance_m = self.params.place_clearances_m[0]
         ok = self._inside(places)
-        ok &= self.graph.distance(places) >= self.params.place_clearance_m
+        ok &= self.graph.distance(places) >= clearance_m
         if ok.any():
             ok[ok] &= self._sighted(places[ok], target_m)
         return ok
@@ -134,10 +141,11 @@ class FormationGuide:
         y = (s * rel[0] + c * rel[1]) * scale
         z = rel[2] * scale + shift
         candidates = target + np.stack([x, y, z], axis=1)
-        ok = self.place_ok(candidates, target)
-        if not ok.any():
-            return None
-        return candidates[int(np.argmax(ok))]
+        for clearance in self.params.place_clearances_m:
+            ok = self.place_ok(candidates, target, clearance)
+            if ok.any():
+                return candidates[int(np.argmax(ok))]
+        return None
 
     # -- references --------------------------------------------------------------------------
     def follower_reference(

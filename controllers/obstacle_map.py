@@ -9,6 +9,9 @@ fmin, if_else, sqrt).
 
 Which geoms count is fixed by docs/scene_convention.md: group-3 geoms of bodies named
 ``wall_*``, ``obstacle_*`` or ``ooi_*`` (nested bodies belong to their nearest such ancestor).
+
+One piece (over 400 lines): every shape's distance is written once over a small backend (NumPy
+or CasADi), so both forms of a shape stay side by side and agree.
 """
 
 from __future__ import annotations

@@ -23,6 +23,9 @@ and blended by the runtime parameter ``epsilon_excess_share`` = s ∈ [0, 1]:
 * excess (weight s·ε): ``max(0, ‖p_OoI(k) − p_L(k)‖ − ‖p_OoI(k) − p_ex(k)‖)²``, zero while the
   leader keeps the expert stand-off, penalising only detours away from the OoI. It has no
   bias, but with the paper's weights (ε = α/15) it is too weak to choose the side of a detour.
+
+One piece (over 400 lines): the paper's four problems share their term builders (arc rollout,
+avoidance, view pyramid); each problem reads as the paper's equation beside the others.
 """
 
 from __future__ import annotations

@@ -24,13 +24,17 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import mujoco
 import numpy as np
 
-from lightcrew.errors import LightcrewError
+from lightcrew.sim.render_errors import RenderBackendError
 
 DEBIAN_GL_PACKAGES = ("libegl1", "libegl-mesa0", "libgl1-mesa-dri")
 
-
-class RenderBackendError(LightcrewError):
-    """No offscreen OpenGL context: the message names MUJOCO_GL and the fix."""
+__all__ = [
+    "RENDERER_KINDS",
+    "ClassicRenderer",
+    "FrameRenderer",
+    "RenderBackendError",
+    "make_renderer",
+]
 
 
 def _backend_error(reason: str) -> RenderBackendError:
@@ -168,7 +172,11 @@ def make_renderer(
         from lightcrew.sim.render_filament import FilamentRenderer
 
         _check_offscreen_size(model, width, height)
-        return FilamentRenderer(model, width, height, **filament_options)
+
+        def classic() -> FrameRenderer:  # the Filament renderer's segmentation pass
+            return make_renderer(model, width, height, kind="classic")
+
+        return FilamentRenderer(model, width, height, classic_factory=classic, **filament_options)
     if filament_options:
         raise ValueError(f"options {sorted(filament_options)} are for the filament renderer")
     _check_offscreen_size(model, width, height)

@@ -42,6 +42,7 @@ import ctypes
 import glob
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -53,6 +54,7 @@ from lightcrew.photometry import (
     DEFAULT_EXPONENT,
     DEFAULT_FULL_SCALE_LUX,
 )
+from lightcrew.sim.render_errors import RenderBackendError
 
 DEBIAN_VULKAN_PACKAGES = ("libvulkan1", "mesa-vulkan-drivers")
 """Debian/Ubuntu packages of the Vulkan loader and Mesa's drivers (lavapipe runs on the CPU)."""
@@ -86,9 +88,7 @@ SOFT_SHADOW_TYPE = "pcss"
 2-3x the frame time: so soft shadows are off by default."""
 
 
-def _backend_error(reason: str) -> Exception:
-    from lightcrew.sim.render import RenderBackendError
-
+def _backend_error(reason: str) -> RenderBackendError:
     return RenderBackendError(
         f"cannot start MuJoCo's Filament renderer on Vulkan: {reason}. Fix: install the Vulkan "
         f"loader and Mesa's drivers (Debian/Ubuntu: apt-get install "
@@ -380,8 +380,10 @@ class FilamentRenderer:
 
     ``exposure``: the camera; ``full_scale_lux``: the photometric convention the model's light
     diffuse is written in (``lightcrew.photometry``: ``diffuse = cd / full_scale_lux``), read
-    back to candela; ``look``: tone mapping, shadows, lamp size. Raises RenderBackendError when
-    Vulkan or mjrf cannot start (never falls back). Use as a context manager.
+    back to candela; ``look``: tone mapping, shadows, lamp size; ``classic_factory``: makes the
+    classic renderer that draws segmentation (``make_renderer`` passes it). Raises
+    RenderBackendError when Vulkan or mjrf cannot start (never falls back). Use as a context
+    manager.
     """
 
     kind = "filament"
@@ -394,6 +396,7 @@ class FilamentRenderer:
         exposure: CameraExposure = DEFAULT_CAMERA_EXPOSURE,
         full_scale_lux: float = DEFAULT_FULL_SCALE_LUX,
         look: FilamentLook = FilamentLook(),
+        classic_factory: Callable[[], Any] | None = None,
     ) -> None:
         if width <= 0 or height <= 0:
             raise ValueError(f"image size must be positive, got {width}x{height}")
@@ -421,7 +424,8 @@ class FilamentRenderer:
             default = np.all(np.isclose(own.geom_rgba, [0.5, 0.5, 0.5, 1.0]), axis=1)
             painted = ~(default & (own.geom_matid >= 0))
             own.geom_rgba[painted, :3] = srgb_encode(own.geom_rgba[painted, :3])
-        self._castshadow = self._own.geom_castshadow.astype(bool).copy()
+        # All True: the first update sets every geom that casts no shadow explicitly.
+        self._castshadow = np.ones(model.ngeom, dtype=bool)
         try:
             self._scene = ModelScene(ctx, self._own)
         except Exception as error:
@@ -451,6 +455,7 @@ class FilamentRenderer:
         )
         self._segmentation = False
         self._classic: Any = None
+        self._classic_factory = classic_factory
         self._cones: dict[tuple[float, float], FilamentCone] = {}
 
     # --- configuration -------------------------------------------------------------------
@@ -618,9 +623,12 @@ class FilamentRenderer:
 
     def _classic_renderer(self) -> Any:
         if self._classic is None:
-            from lightcrew.sim.render import make_renderer
-
-            self._classic = make_renderer(self.model, self.width, self.height, kind="classic")
+            if self._classic_factory is None:
+                raise RuntimeError(
+                    "segmentation needs a classic renderer: make this renderer with "
+                    "lightcrew.sim.render.make_renderer(..., kind='filament')"
+                )
+            self._classic = self._classic_factory()
         self._classic.update_scene(self._data, camera=self._view, scene_option=self._option)
         return self._classic
 

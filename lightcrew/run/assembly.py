@@ -133,8 +133,9 @@ def build_guide(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -
     lift = np.array([0.0, 0.0, p.height_margin_m])
     low = np.asarray(scene.interior_min_m, dtype=float) + lift
     high = np.asarray(scene.interior_max_m, dtype=float) - lift
-    place = min(p.r_a_m + PLACE_MARGIN_M, 0.5 * (p.r_a_m + p.r_s_m))
-    return FormationGuide(graph, low, high, p.step_s, GuidanceParams(place_clearance_m=place))
+    closest = min(p.r_a_m + PLACE_MARGIN_M, 0.5 * (p.r_a_m + p.r_s_m))
+    levels = tuple(dict.fromkeys((p.r_s_m, 0.5 * (p.r_a_m + p.r_s_m), closest)))
+    return FormationGuide(graph, low, high, p.step_s, GuidanceParams(place_clearances_m=levels))
 
 
 PLACE_MARGIN_M = 0.1

@@ -17,6 +17,10 @@ the crew's detections and reactions, the flight controllers' mode changes and th
 form the run's event timeline (``events`` in metrics.json). A UAV that lands because of a fault
 touches down without a collision being counted (a ``touchdown`` event); MRS's emergency
 threshold (``AbortLimits.emergency_error_m``) lands a UAV that is that far from its setpoint.
+
+One piece (over 400 lines): the run loop and its periodic tasks (control, setpoint stream,
+contacts, faults, dimmer, sampling, frames) share the loop's state; the evaluation, outputs and
+assembly it drives live in their own modules.
 """
 
 from __future__ import annotations

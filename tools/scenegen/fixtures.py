@@ -6,6 +6,9 @@ named ``<body>_<part>`` and ``<body>_target``. Positions are in the world frame 
 y north, z up, floor at z = 0) in metres, angles in radians. A ``normal`` is the horizontal
 unit vector (x, y) a fixture faces, pointing into the room; a fixture's local frame (the
 shapes' frame) has its front towards -y, turned by ``facing(normal)`` about +z.
+
+One piece (over 400 lines): the church furniture of the bundled scenes, one small builder each,
+sharing the placement helpers.
 """
 
 from __future__ import annotations

@@ -15,6 +15,9 @@ infeasible path the crew must cope with).
 
 Deterministic: the same seed gives byte-identical files. Used by benchmarks/any_church.py and
 the test fixtures under tests/data/churches/.
+
+One piece (over 400 lines): the church and its mission are generated together; the mission
+reads the church's layout (openings, columns, OoIs).
 """
 
 from __future__ import annotations

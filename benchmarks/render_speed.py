@@ -1,0 +1,195 @@
+"""Frame time of the classic and the Filament renderer side by side, and their calibration.
+
+    python benchmarks/render_speed.py --json FILE [--frames 10] [--images docs/images]
+
+One 640x480 frame of ``scenes/saint_nicholas`` as the camera UAV films it on the tour
+(``missions/tour.toml`` at ``--time-s``, the expert plan: camera on the path, key and fill
+spotlights at their formation positions aimed at the OoI, 2500 cd, both casting shadows; the
+light UAVs' stand-in hulls drawn), in the scoring scene (``ScoringScene``) at the video's
+shadow-map size (1024). Each renderer draws ``--frames`` frames after one warm-up frame (the
+first Filament frame builds its pipelines: reported apart as ``first_frame_ms``); a frame is
+``update_scene`` + ``render`` (the tone-mapped video frame for Filament). Also reports the
+photometric calibration of both renderers' linear readout
+(``lightcrew.evaluation.render_calibration``: five points; ``photometric_error_pct`` is the
+largest |error| of the five) and the machine (CPU, the Vulkan device Filament chose).
+
+``--images DIR`` also writes the same frame from both renderers: ``render_<kind>_three_point.png``
+(this frame) and ``render_<kind>_raking.png`` (``mosaic_wall/missions/raking.toml``, the side
+light on the mosaic at its first scoring instant).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+from importlib.metadata import version
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+
+import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco renders
+from lightcrew.evaluation.light_renders import ScoringScene
+from lightcrew.evaluation.lighting_frames import planned_frame_state, scoring_times
+from lightcrew.evaluation.render_calibration import calibrate
+from lightcrew.mission.loader import load_mission_and_scene
+from lightcrew.paths import scenes_dir
+from lightcrew.sim import render_filament
+from lightcrew.sim.render import make_renderer
+
+TOUR = "saint_nicholas/missions/tour.toml"
+RAKING = "mosaic_wall/missions/raking.toml"
+VIDEO_SHADOW_SIZE = 1024
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _gpu() -> str:
+    try:
+        import subprocess
+
+        out = subprocess.run(
+            ["nvidia-smi", "--query-gpu=name,driver_version", "--format=csv,noheader"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        return out.stdout.strip() if out.returncode == 0 else ""
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def _scene_for(relative: str, t_s: float | None, width: int, height: int, shadowsize: int):
+    mission, scene, _ = load_mission_and_scene(scenes_dir() / relative)
+    if t_s is None:
+        t_s = float(scoring_times(mission.path.segments[0])[0])
+    state = planned_frame_state(mission, scene, t_s)
+    lights = len(state.lights)
+    sc = ScoringScene(scene.path, width, height, max_lights=lights, shadowsize=shadowsize)
+    sc.pose(state.camera, state.lights, state.drones)
+    # The full frame: every spotlight and the scene's own lights, no albedo light.
+    sc.model.light_active[sc.light_ids] = np.arange(len(sc.light_ids)) < lights
+    sc.model.light_active[sc.albedo_light_id] = False
+    return sc, state
+
+
+def _time_frames(renderer, sc: ScoringScene, frames: int) -> tuple[float, list[float], np.ndarray]:
+    start = time.perf_counter()
+    renderer.update_scene(sc.data, camera=sc.camera_id)
+    image = renderer.render()
+    first_ms = 1000.0 * (time.perf_counter() - start)
+    times = []
+    for _ in range(frames):
+        start = time.perf_counter()
+        renderer.update_scene(sc.data, camera=sc.camera_id)
+        image = renderer.render()
+        times.append(1000.0 * (time.perf_counter() - start))
+    return first_ms, times, image
+
+
+def _summary(first_ms: float, times: list[float]) -> dict[str, float]:
+    return {
+        "frame_ms_median": round(statistics.median(times), 1),
+        "frame_ms_p95": round(float(np.percentile(times, 95)), 1),
+        "frame_ms_min": round(min(times), 1),
+        "first_frame_ms": round(first_ms, 1),
+        "frames": len(times),
+    }
+
+
+def _write_images(out_dir: Path, name: str, images: dict[str, np.ndarray]) -> list[str]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for kind, image in images.items():
+        path = out_dir / f"render_{kind}_{name}.png"
+        iio.imwrite(path, image)
+        written.append(str(path))
+    return written
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, required=True, help="write the results here")
+    parser.add_argument("--frames", type=int, default=10)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--time-s", type=float, default=20.0, help="tour time of the frame")
+    parser.add_argument("--images", type=Path, default=None, help="write PNGs of both here")
+    args = parser.parse_args()
+
+    sc, state = _scene_for(TOUR, args.time_s, args.width, args.height, VIDEO_SHADOW_SIZE)
+    results: dict[str, object] = {}
+    images: dict[str, np.ndarray] = {}
+    with sc:
+        classic = sc.renderer
+        first, times, images["classic"] = _time_frames(classic, sc, args.frames)
+        results["classic"] = _summary(first, times)
+        start = time.perf_counter()
+        filament = make_renderer(sc.model, args.width, args.height, kind="filament")
+        setup_ms = 1000.0 * (time.perf_counter() - start)
+        with filament:
+            first, times, images["filament"] = _time_frames(filament, sc, args.frames)
+            results["filament"] = _summary(first, times) | {"setup_ms": round(setup_ms, 1)}
+    written = _write_images(args.images, "three_point", images) if args.images else []
+    if args.images:
+        rake, _ = _scene_for(RAKING, None, args.width, args.height, 4096)
+        with rake:
+            shots = {}
+            rake.renderer.update_scene(rake.data, camera=rake.camera_id)
+            shots["classic"] = rake.renderer.render()
+            with make_renderer(rake.model, args.width, args.height, kind="filament") as fr:
+                fr.update_scene(rake.data, camera=rake.camera_id)
+                shots["filament"] = fr.render()
+        written += _write_images(args.images, "raking", shots)
+
+    calibration = {kind: calibrate(kind) for kind in ("classic", "filament")}
+    results.update(
+        {
+            "photometric_error_pct": {
+                kind: round(max(abs(r.error_pct) for r in points), 2)
+                for kind, points in calibration.items()
+            },
+            "calibration_points": [
+                {
+                    "label": c.label,
+                    "model_level": round(c.predicted, 4),
+                    **{kind: round(calibration[kind][i].error_pct, 2) for kind in calibration},
+                }
+                for i, c in enumerate(calibration["classic"])
+            ],
+            "filament_cone": vars(render_filament.filament_cone()),
+            "width": args.width,
+            "height": args.height,
+            "lights": len(state.lights),
+            "shadow_map_size": VIDEO_SHADOW_SIZE,
+            "scene": "saint_nicholas",
+            "frame": f"{TOUR} at t = {args.time_s} s (expert plan)",
+            "machine": (
+                f"{_cpu()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
+                f"GPU {_gpu() or 'none'}, Filament on Vulkan device "
+                f"'{render_filament.filament_device()}', classic on MUJOCO_GL="
+                f"{os.environ.get('MUJOCO_GL')}, Python {platform.python_version()}, "
+                f"mujoco {version('mujoco')}"
+            ),
+            "images": written,
+        }
+    )
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(results, indent=2) + "\n")
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
