@@ -29,6 +29,13 @@ def add_video_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-frames", type=int, default=None, help="stop the video after N frames"
     )
     parser.add_argument("--no-overview", action="store_true", help="skip overview.mp4")
+    parser.add_argument(
+        "--renderer",
+        choices=("classic", "filament"),
+        default="classic",
+        help="video renderer: MuJoCo's classic OpenGL (default) or the physically based Filament "
+        "(Vulkan; apt-get install libvulkan1 mesa-vulkan-drivers); light scores stay classic",
+    )
 
 
 def add_fault_argument(parser: argparse.ArgumentParser) -> None:
@@ -120,6 +127,7 @@ def video_config(args: argparse.Namespace):
             fps=args.fps,
             overview=not args.no_overview,
             max_frames=args.max_frames,
+            renderer=args.renderer,
         )
     except ValueError as error:
         raise video_arguments_error(error) from None
