@@ -55,3 +55,15 @@ def test_the_result_is_deterministic() -> None:
     first = plan_start_positions(camera, ("key", "fill"), (-1.0, 1.0), 1.5, _free, LO, HI)
     again = plan_start_positions(camera, ("key", "fill"), (-1.0, 1.0), 1.5, _free, LO, HI)
     assert np.array_equal(first, again)
+
+
+def test_a_mission_whose_lights_cannot_start_is_refused_at_validate(tmp_path) -> None:
+    from lightcrew.errors import MissionError
+    from lightcrew.mission.loader import load_mission
+    from tests.test_mission import TINY_MISSION, write_mission
+
+    text = TINY_MISSION.replace(
+        'followers = ["key", "fill"]', 'followers = ["key", "fill"]\n\n[limits]\nr_s_m = 6.0\n'
+    )
+    with pytest.raises(MissionError, match=r"path\[0\]\.position_m.*key light has nowhere"):
+        load_mission(write_mission(tmp_path, text))

@@ -13,18 +13,27 @@ The MPC is meant to cope with every warning (the paper's expert path was infeasi
 from __future__ import annotations
 
 from collections import defaultdict
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from lightcrew.controllers.formation import (
     desired_light_position,
+    gimbal_angles_to_target,
     light_direction,
+    role_angle_rad,
     role_illuminance_lux,
     role_light_distance_m,
 )
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.params import MPCParams
+from lightcrew.controllers.start_poses import (
+    NoStartPositionError,
+    StartCamera,
+    plan_start_positions,
+)
+from lightcrew.controllers.view_pyramid import half_angles_rad
 from lightcrew.errors import MissionError
 from lightcrew.mission.schema import TableReader, suggestion
 from lightcrew.mission.types import ExpertPath, Formation, Segment
@@ -75,6 +84,7 @@ def _check_against_scene(
     _check_light_count(root, formation, model)
     _check_inside_interior(root, path, scene)
     warnings = _check_waypoint_clearance(root, path, mpc, obstacle_map)
+    follower_starts(root.file, path, formation, mpc, scene, obstacle_map)  # refuses if none
     warnings += _check_legs(path, obstacle_map)
     warnings += _check_speeds(path, mpc)
     warnings += _check_lights(path, formation, scene, obstacle_map, mpc.r_a_m)
@@ -335,3 +345,47 @@ def _check_dose(root: TableReader, path: ExpertPath, formation: Formation, hold_
                 f"{dose_lux_h[segment.ooi]:.3g} lux·h, above its limit {limit:g} lux·h",
                 "lower target_lux, shorten the segments filming it, or raise the limit",
             )
+
+
+def follower_starts(
+    file: Path,
+    path: ExpertPath,
+    formation: Formation,
+    mpc: MPCParams,
+    scene: SceneInfo,
+    obstacle_map: ObstacleMap,
+) -> np.ndarray:
+    """The followers' planned start positions (F, 3), m (controllers/start_poses.py): inside
+    the interior (within its height margins), r_s from obstacles and teammates, outside the
+    camera's view, on each role's side where possible. ``validate`` and ``run`` both call this,
+    so a mission whose followers have nowhere to start is refused before flying, naming the
+    follower, the first waypoint and a fix."""
+    camera_m = np.asarray(path.positions_m[0], dtype=float)
+    segment = path.segments[path.segment_index_at(float(path.times_s[0]))]
+    yaw, pitch = gimbal_angles_to_target(camera_m, scene.ooi(segment.ooi).target_m)
+    half_h, half_v = half_angles_rad(formation.fov_horizontal_deg, formation.aspect_ratio)
+    camera = StartCamera(camera_m, float(yaw), float(pitch), half_h, half_v)
+    sides = []
+    for index, role in enumerate(formation.followers):
+        angle = role_angle_rad(role, segment.technique, formation.geometry)
+        sides.append(float(-np.sign(angle)) or (1.0 if index % 2 else -1.0))
+    lift = np.array([0.0, 0.0, mpc.height_margin_m])
+    try:
+        return plan_start_positions(
+            camera,
+            formation.followers,
+            sides,
+            mpc.r_s_m,
+            obstacle_map.signed_distance,
+            np.asarray(scene.interior_min_m, dtype=float) + lift,
+            np.asarray(scene.interior_max_m, dtype=float) - lift,
+        )
+    except NoStartPositionError as error:
+        raise MissionError(
+            file,
+            "path[0].position_m",
+            f"the {error.follower} light has nowhere to start near the leader's start "
+            f"({camera_m[0]:.2f}, {camera_m[1]:.2f}, {camera_m[2]:.2f}): {error.reason}",
+            "move the first waypoint into open space (about r_s_m + 3 m clear behind and "
+            "beside the camera), or lower limits.r_s_m",
+        ) from None

@@ -17,13 +17,13 @@ import mujoco
 import numpy as np
 
 from lightcrew.controllers.crew_status import uav_names
-from lightcrew.controllers.formation import role_angle_rad
 from lightcrew.controllers.formation_mpc import FormationMPC, FormationSetup
 from lightcrew.controllers.guidance import FormationGuide, GuidanceParams
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.reference import LightingSegment, MissionReference
 from lightcrew.controllers.route_graph import scene_route_graph
 from lightcrew.evaluation.preflight_geometry import planned_frame
+from lightcrew.mission.checks import follower_starts
 from lightcrew.mission.loader import Mission
 from lightcrew.paths import quadrotor_xml
 from lightcrew.sim.fleet import UavSpec
@@ -143,53 +143,14 @@ PLACE_MARGIN_M = 0.1
 hard limit, so raking lights may still hug their wall."""
 
 
-START_BEHIND_M = (1.5, 2.5, 0.5, 3.5)
-START_SIDE_M = (2.5, 3.0, 2.0, 3.5)
-"""Offsets tried for a follower's start, behind the camera and to its role's side, m."""
-
-
 def follower_start_positions(
     mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap
 ) -> np.ndarray:
-    """Start positions of the followers, (F, 3), m: behind the camera (outside its view) on
-    their role's side (a positive role angle is the camera's right), at the camera's height,
-    the first offset clear of obstacles by r_s and of the UAVs placed before by r_s."""
-    start = planned_frame(mission, scene, float(mission.path.times_s[0]))
-    yaw = float(start.yaw_rad)
-    forward = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-    left = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
-    placed = [np.asarray(start.camera_m, dtype=float)]
-    clearance_needed = mission.mpc.r_s_m
-    geometry = mission.formation.geometry
-    technique = mission.segments[0].technique
-    positions = []
-    for index, role in enumerate(mission.formation.followers):
-        side = -np.sign(role_angle_rad(role, technique, geometry)) or (1.0 if index % 2 else -1.0)
-        candidates = [
-            placed[0] - behind * forward + side * lateral * left
-            for lateral in START_SIDE_M
-            for behind in START_BEHIND_M
-        ]
-        candidates += [c - 2 * side * lateral_offset(c, placed[0], left) for c in candidates]
-        clearance = obstacle_map.signed_distance(np.array(candidates))
-        chosen = start.lights_m[index]
-        for candidate, clear in zip(candidates, clearance, strict=True):
-            apart = min(np.linalg.norm(candidate - p) for p in placed)
-            if (
-                clear >= clearance_needed
-                and apart >= clearance_needed
-                and scene.contains(candidate)
-            ):
-                chosen = candidate
-                break
-        placed.append(np.asarray(chosen, dtype=float))
-        positions.append(np.asarray(chosen, dtype=float))
-    return np.array(positions).reshape(len(mission.formation.followers), 3)
-
-
-def lateral_offset(point: np.ndarray, camera: np.ndarray, left: np.ndarray) -> np.ndarray:
-    """The part of ``point − camera`` along ``left`` (to mirror a candidate to the other side)."""
-    return float(np.dot(point - camera, left)) * left
+    """Start positions of the followers, (F, 3), m: planned, never fallen back
+    (:func:`lightcrew.mission.checks.follower_starts`, the same call ``validate`` makes)."""
+    return follower_starts(
+        mission.file, mission.path, mission.formation, mission.mpc, scene, obstacle_map
+    )
 
 
 def fleet_specs(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> list[UavSpec]:
