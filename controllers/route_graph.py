@@ -179,8 +179,10 @@ class Passage:
     start_m, end_m: (3,) the two points. clearance_m: that widest clearance, for body origins
     (bisection on the graph's clearance to ``tolerance_m``; a lower bound, within about
     spacing/2 + tolerance of the truth, see the module docstring). limited_by: ``"passage"``
-    (a narrow place between them decides) or ``"ends"`` (an end is itself that close to an
-    obstacle, or the field's largest clearance was reached). bottleneck_m: (3,) the narrow
+    (a narrow place between them decides), ``"ends"`` (an end is itself that close to an
+    obstacle; bottleneck_m is that end) or ``"limit"`` (still connected at the largest clearance
+    asked or resolved by the field; bottleneck_m is the end nearer an obstacle). bottleneck_m:
+    (3,) the narrow
     place: where the route at ``clearance_m`` comes closest to an obstacle on its way out of
     the region the start reaches at the next wider probe. obstacles: the nearest obstacle there
     and the nearest one on its other side (a gate's two posts). opening_m: the width of the
@@ -206,11 +208,22 @@ class Passage:
         """One line for a validate warning."""
         where = np.array2string(self.bottleneck_m, precision=1, separator=", ")
         names = " and ".join(self.obstacles) or "the route box"
-        opening = "an opening" if self.opening_m is None else f"a {self.opening_m:.2f} m opening"
-        text = (
-            f"the way passes {opening} at {where} (by {names}): body origins pass it at "
-            f"clearances up to {self.clearance_m:.2f} m"
-        )
+        if self.limited_by == "ends":
+            nearest = self.obstacles[0] if self.obstacles else "an obstacle"
+            text = (
+                f"the way is as wide as its ends allow: the end at {where} is "
+                f"{self.clearance_m:.2f} m from {nearest}"
+            )
+        elif self.limited_by == "limit":
+            text = f"the way stays open up to the largest clearance asked, {self.clearance_m:.2f} m"
+        else:
+            opening = (
+                "an opening" if self.opening_m is None else f"a {self.opening_m:.2f} m opening"
+            )
+            text = (
+                f"the way passes {opening} at {where} (by {names}): body origins pass it at "
+                f"clearances up to {self.clearance_m:.2f} m"
+            )
         if hull_reach_m is not None:
             text += (
                 f"; with hull reach {hull_reach_m:.3f} m that leaves "
@@ -1170,6 +1183,7 @@ class RouteGraph:
         spacing = field.spacing_m
         centre = (point[0] - field.low_m) / spacing
         flat_free = self.free.ravel()
+        seen = np.zeros(0, dtype=np.int64)  # nodes a smaller radius already tried
         for radius_cells in _ATTACH_RADII_CELLS:
             first = np.clip(np.floor(centre - radius_cells).astype(int), 0, None)
             stop = np.minimum(np.ceil(centre + radius_cells).astype(int) + 1, field.shape)
@@ -1178,7 +1192,8 @@ class RouteGraph:
             grids = np.meshgrid(*(np.arange(first[i], stop[i]) for i in range(3)), indexing="ij")
             index = np.column_stack([g.ravel() for g in grids])
             flat = np.ravel_multi_index(index.T, field.shape)
-            index, flat = index[flat_free[flat]], flat[flat_free[flat]]
+            keep = flat_free[flat] & ~np.isin(flat, seen)
+            index, flat = index[keep], flat[keep]
             if not flat.size:
                 continue
             nodes = field.low_m + index * spacing
@@ -1187,6 +1202,7 @@ class RouteGraph:
             nodes, flat, gap = nodes[inside], flat[inside], gap[inside]
             order = np.lexsort((flat, gap))[:_ATTACH_CANDIDATES]
             nodes, flat, gap = nodes[order], flat[order], gap[order]
+            seen = np.concatenate([seen, flat])
             clear = field.segments_clear(
                 np.repeat(point, len(nodes), axis=0), nodes, leg_clearance,
                 tolerance_m=self.tolerance_m,
@@ -1332,8 +1348,8 @@ class RouteGraph:
         clearance in [low_m, high_m] to ``tolerance_m`` (each probe a graph on this field, not
         cached: about one graph build per halving); None when they are not connected even at
         ``low_m``. ``high_m`` defaults to the largest clearance the field resolves; the ends'
-        own distances cap it (then ``limited_by="ends"``). The narrow place is where the route
-        at that clearance leaves the region a reaches at the next wider probe."""
+        own distances cap it (``limited_by`` says which bound was met). The narrow place is where
+        the route at that clearance leaves the region a reaches at the next wider probe."""
         a = _as_point(a_m, "start")
         b = _as_point(b_m, "goal")
         field = self.field
@@ -1363,7 +1379,7 @@ class RouteGraph:
             else:
                 hi = self.clearance_m
         if hi == high and joined(high):
-            lo, hi, limited_by = high, None, "ends"
+            lo, hi, limited_by = high, None, ("ends" if high == ends else "limit")
         else:
             limited_by = "passage"
             if lo == low_m and not joined(low_m):
@@ -1374,9 +1390,12 @@ class RouteGraph:
                     lo = mid
                 else:
                     hi = mid
-        path = probe(lo)._grid_path(a, b)
-        wider = probe(hi) if hi is not None else None
-        bottleneck = a[0] if path is None else self._narrow_place(path[0], wider, a, b)
+        if limited_by != "passage":  # the end nearer an obstacle
+            bottleneck = a[0] if field.exact(a, field.cap_m)[0] <= ends + 1e-12 else b[0]
+        else:
+            path = probe(lo)._grid_path(a, b)
+            wider = probe(hi)
+            bottleneck = a[0] if path is None else self._narrow_place(path[0], wider, a, b)
         obstacles, width = self._opening(bottleneck)
         return Passage(
             a[0], b[0], lo, limited_by, bottleneck, obstacles, width,

@@ -285,7 +285,7 @@ overrides = {{ "limits.r_a_m" = 2.5 }}
     assert main(["batch", str(spec.file), "--out", str(out), "--workers", "2", "--quiet"]) == 1
     table = pd.read_parquet(out / "results.parquet").set_index("run_id")
     good, bad = (t.run_id for t in spec.tasks)
-    assert table.loc[good, "status"] == FINISHED and table.loc[good, "exit_status"] == "completed"
+    assert table.loc[good, "status"] == FINISHED and table.loc[good, "exit_status"] == "cut_short"
     assert table.loc[bad, "status"] == FAILED
     assert "limits.r_a_m" in table.loc[bad, "error"] and "r_s_m" in table.loc[bad, "error"]
     assert not (out / "runs" / bad / "metrics.json").exists()

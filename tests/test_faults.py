@@ -302,7 +302,7 @@ def test_setpoint_loss_fails_safe_lands_and_touches_down_without_collision(tmp_p
 def test_land_and_drop_out_touch_down_and_the_leader_flies_on(tmp_path) -> None:
     config = RunConfig(out_dir=tmp_path, progress=False, scoring=False, video=None, duration_s=30.0)
     m = run_mission(CI_SHORT, config, ["land:key@8", "drop_out:fill@10"]).metrics
-    assert m.exit_status == "completed" and m.flight.collisions == 0, m.exit_reason
+    assert m.exit_status == "cut_short" and m.flight.collisions == 0, m.exit_reason
     key, fill = _kinds(m, "key"), _kinds(m, "fill")
     assert {"mpc_halted", "touchdown", "fc_landed"} <= set(key), key
     assert {"mpc_halted", "fc_failsafe", "touchdown", "fc_landed"} <= set(fill), fill
@@ -316,7 +316,7 @@ def test_plan_dropout_follower_still_avoids_the_leader(tmp_path) -> None:
     config = RunConfig(out_dir=tmp_path, progress=False, scoring=False, video=None, duration_s=30.0)
     faults = ["plan_drop:leader@5,duration_s=20", "plan_drop:key@5,duration_s=20,latency_s=0.4"]
     m = run_mission(CI_SHORT, config, faults).metrics
-    assert m.exit_status == "completed" and m.flight.collisions == 0
+    assert m.exit_status == "cut_short" and m.flight.collisions == 0
     assert "lost_plan_timeout" in _kinds(m, "leader")
     leader = _positions(tmp_path, "leader")[["x_m", "y_m", "z_m"]].to_numpy()
     key = _positions(tmp_path, "key")[["x_m", "y_m", "z_m"]].to_numpy()
@@ -342,7 +342,7 @@ def test_gust_weak_motor_noise_and_solver_failure_end_safely_and_deterministical
         )  # fmt: skip
         runs.append(run_mission(CI_SHORT, config, faults).metrics)
     for m in runs:
-        assert m.exit_status == "completed" and m.flight.collisions == 0, m.exit_reason
+        assert m.exit_status == "cut_short" and m.flight.collisions == 0, m.exit_reason
         assert m.faults.injected == 5
         assert {"brake", "map_changed", "fault_gust_end"} <= set(_kinds(m))
     same_a, same_b = (_positions(tmp_path / f, "leader") for f in ("a", "b"))

@@ -45,7 +45,7 @@ def _source_modules() -> dict[str, Path]:
 
 
 def _imports(name: str, file: Path, known: set[str]) -> set[str]:
-    """The lightcrew modules ``name`` imports (``from pkg import module`` resolved to the module)."""
+    """The lightcrew modules ``name`` imports (``from pkg import module``: the module)."""
     is_package = file.stem == "__init__"
     found: set[str] = set()
     for node in ast.walk(ast.parse(file.read_text(), str(file))):

@@ -276,12 +276,13 @@ def test_scoring_without_gl_fails_before_flying_and_no_scoring_flies(tmp_path, m
     assert main(["run", str(CI_SHORT), "--no-video", "--out", str(tmp_path / "no_gl")]) == 2
     assert not (tmp_path / "no_gl" / "metrics.json").exists()  # stopped before flying
     # Flight metrics only, still without GL: no renderer is made, even past a scoring instant.
-    args = ["--no-video", "--no-scoring", "--quiet", "--duration", "16", "--out", str(tmp_path)]
+    out = tmp_path / "flight_only"
+    args = ["--no-video", "--no-scoring", "--quiet", "--duration", "16", "--out", str(out)]
     status = main(["run", str(CI_SHORT), *args])
-    m = json.loads((tmp_path / "metrics.json").read_text())
+    m = json.loads((out / "metrics.json").read_text())
     assert status == 0 and m["lighting_scoring"]["enabled"] is False
     assert "lighting_dose_by_ooi" not in m and "lighting_s" not in m["timing"]
-    assert "key_fill_ratio" not in m["lighting"][0] and not (tmp_path / "lighting").exists()
+    assert "key_fill_ratio" not in m["lighting"][0] and not (out / "lighting").exists()
 
 
 def test_abort_checks_name_the_status():

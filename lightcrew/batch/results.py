@@ -116,7 +116,10 @@ def run_quality(frame: pd.DataFrame) -> pd.Series:
 
 def _success(frame: pd.DataFrame) -> pd.Series:
     completed = frame["completed"] if "completed" in frame else pd.Series(False, frame.index)
-    return (frame["status"] == "finished") & completed.fillna(False).astype(bool)
+    flown = completed.fillna(False).astype(bool)
+    if "exit_status" in frame:  # a batch's duration_s: flown as asked
+        flown |= frame["exit_status"] == "cut_short"
+    return (frame["status"] == "finished") & flown
 
 
 def _group_summary(frame: pd.DataFrame) -> dict[str, Any]:

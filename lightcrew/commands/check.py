@@ -89,13 +89,17 @@ def verdict(metrics: RunMetrics, safety_only: bool = False) -> str:
     collision, a follower in the camera's view, or (unless ``safety_only``) a shot the lighting
     gate lost that no injected fault explains."""
     reasons = []
-    if not metrics.completed:
+    cut_short = metrics.exit_status == "cut_short"  # --duration: flown as asked
+    if not metrics.completed and not cut_short:
         reasons.append(metrics.exit_status)
     if metrics.flight.collisions:
         reasons.append("collision")
     if (metrics.flight.fov_intrusion_s or 0.0) > 0.0:
         reasons.append("view intrusion")
-    if not safety_only and unexplained_losses(metrics.lighting_held):
+    lost = unexplained_losses(metrics.lighting_held)
+    if cut_short:  # the segments --duration left unflown are not lost shots
+        lost = [reason for reason in lost if ": not flown" not in reason]
+    if not safety_only and lost:
         reasons.append("shot lost")
     return ", ".join(dict.fromkeys(reasons)) or "ok"
 
