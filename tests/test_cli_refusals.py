@@ -50,3 +50,14 @@ def test_an_unreachable_ray_address_is_a_clear_error(
     assert "--address" in err and "no Ray cluster answers" in err
     assert "Traceback" not in err
     assert time.perf_counter() - started < 20.0
+
+
+@pytest.mark.parametrize("command", ["check", "batch"])
+def test_an_out_that_is_a_file_is_refused_before_flying(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str
+) -> None:
+    target = tmp_path / "a_file"
+    target.write_text("x")
+    subject = str(CI_SHORT) if command == "check" else str(SMOKE)
+    assert cli.main([command, subject, "--out", str(target)]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err

@@ -60,6 +60,9 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise InputError(None, "--out", "missing", "give the output folder: --out DIR")
+    from lightcrew.run.out_dir import check_output_folder
+
+    check_output_folder(args.out, overwrite=True)  # resumable: an earlier batch there is kept
     if args.address and args.backend != "ray":
         raise InputError(None, "--address", "only the ray backend takes it", "add --backend ray")
     if args.workers is not None and not 1 <= args.workers <= 64:

@@ -167,6 +167,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             None, "--workers", f"must be in 1..64, got {args.workers}", "use --workers 2 here"
         )
+    from lightcrew.run.out_dir import check_output_folder
+
+    check_output_folder(args.out, overwrite=True)  # a file or an unwritable path: before flying
     missions = list(args.missions) or [default_mission()]
     # Every mission (with its --fault texts) is checked before any flies: a bad second mission
     # must not cost the first one's flight and leave no summary.
