@@ -11,10 +11,13 @@ collective thrust, yaw last).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
+
+from lightcrew.paths import quadrotor_xml
 
 GRAVITY_M_S2 = 9.81
 """Gravity the flight controller assumes, m/s² (the scenes keep MuJoCo's default, 9.81)."""
@@ -177,3 +180,26 @@ class Airframe:
             ys,
             4.0 * shift,
         )
+
+
+@cache
+def hull_reach_m(variants: tuple[str, ...] = ("camera", "light")) -> float:
+    """Farthest point of the airframes' collision hulls from their body origin, m.
+
+    Read from the bundled quadrotor models (every geom that can collide, as its bounding
+    sphere about the base body's origin): the MPC bounds body origins, so it adds this reach to
+    the view-pyramid and height limits.
+    """
+    reach = 0.0
+    for variant in variants:
+        model = mujoco.MjModel.from_xml_path(str(quadrotor_xml(variant)))
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        base = next(b for b in range(1, model.nbody) if model.body_parentid[b] == 0)
+        for geom in range(model.ngeom):
+            collides = model.geom_contype[geom] or model.geom_conaffinity[geom]
+            if not collides or model.body_rootid[model.geom_bodyid[geom]] != base:
+                continue
+            offset = np.linalg.norm(data.geom_xpos[geom] - data.xpos[base])
+            reach = max(reach, float(offset + model.geom_rbound[geom]))
+    return reach

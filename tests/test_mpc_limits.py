@@ -20,7 +20,7 @@ from lightcrew.controllers.params import MPCParams
 from lightcrew.controllers.plans import UAVState
 from lightcrew.controllers.reference import MissionReference
 from lightcrew.controllers.solvers import quiet_stdout
-from lightcrew.run.assembly import hull_reach_m
+from lightcrew.sim.airframe import hull_reach_m
 
 HEIGHT_LIMITS_M = (0.3, 6.0)
 REACH_M = 0.4

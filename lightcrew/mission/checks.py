@@ -38,6 +38,7 @@ from lightcrew.errors import MissionError
 from lightcrew.mission.schema import TableReader, suggestion
 from lightcrew.mission.types import ExpertPath, Formation, Segment
 from lightcrew.photometry import illuminance_lux
+from lightcrew.sim.airframe import hull_reach_m
 from lightcrew.sim.scene import ObjectOfInterest, SceneInfo
 
 MAX_DRAWN_LIGHTS = 8
@@ -83,7 +84,8 @@ def _check_against_scene(
     _check_oois(root, path.segments, scene)
     _check_light_count(root, formation, model)
     _check_inside_interior(root, path, scene)
-    warnings = _check_waypoint_clearance(root, path, mpc, obstacle_map)
+    warnings = _check_margins(root, mpc)
+    warnings += _check_waypoint_clearance(root, path, mpc, obstacle_map)
     follower_starts(root.file, path, formation, mpc, scene, obstacle_map)  # refuses if none
     warnings += _check_legs(path, obstacle_map)
     warnings += _check_speeds(path, mpc)
@@ -370,22 +372,53 @@ def follower_starts(
         angle = role_angle_rad(role, segment.technique, formation.geometry)
         sides.append(float(-np.sign(angle)) or (1.0 if index % 2 else -1.0))
     lift = np.array([0.0, 0.0, mpc.height_margin_m])
-    try:
-        return plan_start_positions(
-            camera,
-            formation.followers,
-            sides,
-            mpc.r_s_m,
-            obstacle_map.signed_distance,
-            np.asarray(scene.interior_min_m, dtype=float) + lift,
-            np.asarray(scene.interior_max_m, dtype=float) - lift,
+    # r_s where the room allows; in a small chapel closer, never nearer than r_a + 0.1 m.
+    levels = dict.fromkeys((mpc.r_s_m, 0.5 * (mpc.r_a_m + mpc.r_s_m), mpc.r_a_m + 0.1))
+    for clearance in levels:
+        try:
+            return plan_start_positions(
+                camera,
+                formation.followers,
+                sides,
+                clearance,
+                obstacle_map.signed_distance,
+                np.asarray(scene.interior_min_m, dtype=float) + lift,
+                np.asarray(scene.interior_max_m, dtype=float) - lift,
+            )
+        except NoStartPositionError as failed:
+            error = failed
+    raise MissionError(
+        file,
+        "path[0].position_m",
+        f"the {error.follower} light has nowhere to start near the leader's start "
+        f"({camera_m[0]:.2f}, {camera_m[1]:.2f}, {camera_m[2]:.2f}): {error.reason}",
+        "move the first waypoint into open space (about r_s_m + 3 m clear behind and "
+        "beside the camera), or lower limits.r_s_m",
+    )
+
+
+HULL_MARGIN_M = 0.05
+"""Least hull clearance a margin must leave, m."""
+
+
+def _check_margins(root: TableReader, mpc: MPCParams) -> list[str]:
+    """r_a bounds body origins: it must exceed the airframe's hull reach (else the hull may
+    touch a wall with the hard constraint met), and below twice the reach two UAVs' rotor
+    guards may touch while keeping r_a apart."""
+    reach = hull_reach_m()
+    limits = root.subtable("limits")
+    if mpc.r_a_m < reach + HULL_MARGIN_M:
+        raise limits.error(
+            "r_a_m",
+            f"{mpc.r_a_m:g} m is within the UAV's hull reach ({reach:.3f} m from the body origin "
+            "to the rotor guards): the hull could touch an obstacle with r_a held",
+            f"use r_a_m >= {reach + HULL_MARGIN_M:.2f} m",
         )
-    except NoStartPositionError as error:
-        raise MissionError(
-            file,
-            "path[0].position_m",
-            f"the {error.follower} light has nowhere to start near the leader's start "
-            f"({camera_m[0]:.2f}, {camera_m[1]:.2f}, {camera_m[2]:.2f}): {error.reason}",
-            "move the first waypoint into open space (about r_s_m + 3 m clear behind and "
-            "beside the camera), or lower limits.r_s_m",
-        ) from None
+    pair_minimum = 2.0 * reach + HULL_MARGIN_M
+    if mpc.r_a_m < pair_minimum:
+        return [
+            f"limits.r_a_m = {mpc.r_a_m:g} m lets two UAVs' rotor guards touch (each reaches "
+            f"{reach:.3f} m from its body origin; teammates need r_a_m >= {pair_minimum:.2f} m "
+            "to keep their hulls apart): raise it where the room allows"
+        ]
+    return []

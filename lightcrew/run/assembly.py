@@ -11,9 +11,7 @@ inside the view: the MPC's view term then moves it out); every UAV hovering, fac
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
-import mujoco
 import numpy as np
 
 from lightcrew.controllers.crew_status import uav_names
@@ -25,7 +23,7 @@ from lightcrew.controllers.route_graph import scene_route_graph
 from lightcrew.evaluation.preflight_geometry import planned_frame
 from lightcrew.mission.checks import follower_starts
 from lightcrew.mission.loader import Mission
-from lightcrew.paths import quadrotor_xml
+from lightcrew.sim.airframe import hull_reach_m
 from lightcrew.sim.fleet import UavSpec
 from lightcrew.sim.scene import SceneInfo
 
@@ -73,29 +71,6 @@ def mission_reference(mission: Mission, scene: SceneInfo) -> MissionReference:
         np.asarray(mission.path.positions_m, dtype=float),
         tuple(segments),
     )
-
-
-@cache
-def hull_reach_m(variants: tuple[str, ...] = ("camera", "light")) -> float:
-    """Farthest point of the airframes' collision hulls from their body origin, m.
-
-    Read from the bundled quadrotor models (every geom that can collide, as its bounding
-    sphere about the base body's origin): the MPC bounds body origins, so it adds this reach to
-    the view-pyramid and height limits.
-    """
-    reach = 0.0
-    for variant in variants:
-        model = mujoco.MjModel.from_xml_path(str(quadrotor_xml(variant)))
-        data = mujoco.MjData(model)
-        mujoco.mj_forward(model, data)
-        base = next(b for b in range(1, model.nbody) if model.body_parentid[b] == 0)
-        for geom in range(model.ngeom):
-            collides = model.geom_contype[geom] or model.geom_conaffinity[geom]
-            if not collides or model.body_rootid[model.geom_bodyid[geom]] != base:
-                continue
-            offset = np.linalg.norm(data.geom_xpos[geom] - data.xpos[base])
-            reach = max(reach, float(offset + model.geom_rbound[geom]))
-    return reach
 
 
 def build_mpc(
