@@ -58,6 +58,7 @@ import logging
 import math
 import os
 import tempfile
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -1078,6 +1079,8 @@ class RouteGraph:
         self.bits = np.ascontiguousarray(bits, dtype=np.uint32).ravel()
         self.labels = self._components()
         self.component_count = int(self.labels.max(initial=-1)) + 1
+        self._workspace: tuple[np.ndarray, ...] | None = None
+        self._lock = threading.Lock()
         self.build_s = time.perf_counter() - started
 
     # -- build --
@@ -1215,10 +1218,18 @@ class RouteGraph:
         kernel = _ASTAR()
         if kernel is None:
             return _astar_python(self, sources, source_costs, goals, goal_costs, target)
+        with self._lock:
+            return self._search_compiled(kernel, sources, source_costs, goals, goal_costs, target)
+
+    def _search_compiled(self, kernel, sources, source_costs, goals, goal_costs, target):
         n = self.node_count
-        g, f, h = np.empty(n), np.empty(n), np.empty(n)
-        parent, heap, pos, path = (np.empty(n, dtype=np.int32) for _ in range(4))
-        state = np.zeros(n, dtype=np.uint8)
+        if self._workspace is None:  # kept: fresh pages cost more than the search itself
+            self._workspace = (
+                np.empty(n), np.empty(n), np.empty(n),
+                *(np.empty(n, dtype=np.int32) for _ in range(4)), np.zeros(n, dtype=np.uint8),
+            )  # fmt: skip
+        g, f, h, parent, heap, pos, path, state = self._workspace
+        state.fill(0)
         src = np.ascontiguousarray(sources, dtype=np.int64)
         src_cost = np.ascontiguousarray(source_costs, dtype=float)
         dst = np.ascontiguousarray(goals, dtype=np.int64)
@@ -1236,6 +1247,11 @@ class RouteGraph:
             _ptr(parent), _ptr(state), _ptr(heap), _ptr(pos), _ptr(path), _ptr(result),
         )  # fmt: skip
         return path[:count].astype(np.int64), float(result[0]), int(result[1])
+
+    def release_workspace(self) -> None:
+        """Free the search's work arrays (about 41 bytes per node; rebuilt by the next route)."""
+        with self._lock:
+            self._workspace = None
 
     def connected(self, a_m: np.ndarray, b_m: np.ndarray) -> bool:
         """Whether a route joins the two points (both free, or PointNotFreeError)."""
@@ -1488,7 +1504,7 @@ def _samples(points: np.ndarray, spacing_m: float) -> np.ndarray:
 
 _FIELDS: OrderedDict[str, DistanceField] = OrderedDict()
 _GRAPHS: OrderedDict[tuple[str, float, float], RouteGraph] = OrderedDict()
-_MAP_OBSTACLES: dict[int, tuple[_Obstacles, ObstacleMap]] = {}
+_MAP_OBSTACLES: OrderedDict[int, tuple[_Obstacles, ObstacleMap]] = OrderedDict()
 
 
 def line_is_clear(
@@ -1503,6 +1519,9 @@ def line_is_clear(
     key = id(obstacle_map)
     if key not in _MAP_OBSTACLES or _MAP_OBSTACLES[key][1] is not obstacle_map:
         _MAP_OBSTACLES[key] = (_Obstacles(obstacle_map), obstacle_map)
+        while len(_MAP_OBSTACLES) > MEMORY_CACHE_FIELDS:
+            _MAP_OBSTACLES.popitem(last=False)
+    _MAP_OBSTACLES.move_to_end(key)
     a = _as_point(a_m, "a")
     b = _as_point(b_m, "b")
     return bool(_MAP_OBSTACLES[key][0].segments_clear(a, b, float(clearance_m), tolerance_m)[0])
@@ -1515,25 +1534,29 @@ def cache_folder() -> Path:
 
 
 def _disk_load(name: str) -> dict[str, np.ndarray] | None:
-    path = cache_folder() / name
-    if not path.exists():
-        return None
     try:
+        path = cache_folder() / name
+        if not path.exists():
+            return None
         with np.load(path, allow_pickle=False) as data:
             return {key: data[key] for key in data.files}
-    except (OSError, ValueError, KeyError) as error:  # a damaged file: rebuild
-        LOGGER.warning("route cache %s unreadable (%s); rebuilding", path, error)
+    except (OSError, ValueError, KeyError) as error:  # no folder, or a damaged file: rebuild
+        LOGGER.warning("route cache %s unreadable (%s); rebuilding", name, error)
         return None
 
 
 def _disk_save(name: str, **arrays: np.ndarray) -> None:
-    folder = cache_folder()
+    partial = None
     try:
+        folder = cache_folder()
         with tempfile.NamedTemporaryFile(dir=folder, suffix=".npz", delete=False) as handle:
-            np.savez(handle, **arrays)
-        os.replace(handle.name, folder / name)  # atomic: readers never see half a file
+            partial = Path(handle.name)
+            np.savez_compressed(handle, **arrays)
+        os.replace(partial, folder / name)  # atomic: readers never see half a file
     except OSError as error:
-        LOGGER.warning("route cache not written to %s (%s)", folder, error)
+        LOGGER.warning("route cache %s not written (%s)", name, error)
+        if partial is not None:
+            partial.unlink(missing_ok=True)
 
 
 def distance_field(

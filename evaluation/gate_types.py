@@ -12,7 +12,6 @@ code, degrees in the JSON fields named ``_deg``.
 from __future__ import annotations
 
 import math
-import types
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -252,11 +251,11 @@ class RoleHeld:
     distance_median_m: float | None
     blocked_s: float
     samples: int = 0
-    failing: Mapping[str, float] = field(default_factory=lambda: types.MappingProxyType({}))
+    failing: Mapping[str, float] = field(default_factory=dict)
     blocker: str | None = None
     flown_by: tuple[str, ...] = ()
     illuminance_median_lux: float | None = None
-    failing_detail: Mapping[str, float] = field(default_factory=lambda: types.MappingProxyType({}))
+    failing_detail: Mapping[str, float] = field(default_factory=dict)
     """Medians over the samples failing each condition: ``angle_error_deg`` (angle),
     ``distance_m`` (distance), ``lux`` and ``lux_at_max`` (illuminance; the latter at the
     maximum intensity)."""
@@ -325,7 +324,7 @@ class SegmentHeld:
             segment=int(entry["segment"]),
             ooi=str(entry["ooi"]),
             technique=str(entry["technique"]),
-            roles=types.MappingProxyType(roles),
+            roles=dict(roles),
             shot_lost=lost,
             shot_lost_reason=reason,
             explained=lost and reason_explained(reason),

@@ -55,7 +55,6 @@ World frame ENU, metres, seconds; angles in radians in code, degrees in the JSON
 from __future__ import annotations
 
 import math
-import types
 from collections.abc import Sequence
 
 import numpy as np
@@ -127,7 +126,7 @@ def _gate_segment(
             segment.index,
             segment.ooi,
             segment.technique,
-            types.MappingProxyType(roles),
+            dict(roles),
             True,
             reason,
             (start, end),
@@ -231,11 +230,11 @@ def _gate_segment(
             distance_median_m=_median(distance[pick, chosen][flown]),
             blocked_s=float(np.count_nonzero(blocked_here)) * period,
             samples=W,
-            failing=types.MappingProxyType(failing),
+            failing=dict(failing),
             blocker=blocker_name,
             flown_by=tuple(flight.lights[j].name for j in range(L) if flies[:, j].any()),
             illuminance_median_lux=_median(chosen_lux[flown]),
-            failing_detail=types.MappingProxyType(detail),
+            failing_detail=dict(detail),
         )
         held[request.role] = role_held
         if role_held.lit_fraction < params.min_lit_fraction:
@@ -256,7 +255,7 @@ def _gate_segment(
         segment=segment.index,
         ooi=segment.ooi,
         technique=segment.technique,
-        roles=types.MappingProxyType(held),
+        roles=dict(held),
         shot_lost=lost,
         shot_lost_reason="; ".join(reasons) if lost else None,
         window_s=(start, end),

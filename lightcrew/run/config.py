@@ -24,7 +24,8 @@ class RunConfig:
     segment's OoI (``lighting`` in metrics.json, contact sheets, ``plots/lighting.png`` when
     ``plots``); needs offscreen GL. False (``--no-scoring``): flight metrics only.
     guidance: place repair and routes above the paper's MPC (controllers/guidance.py); False
-    (``--no-guidance``): the paper's references as they are.
+    (``--no-guidance``): the paper's references as they are. safety_filter: the 100 Hz filter
+    below the MPC (controllers/safety_filter.py, docs/flight.md); False: setpoints as planned.
     """
 
     out_dir: Path
@@ -40,6 +41,7 @@ class RunConfig:
     scoring: bool = True
     limits: AbortLimits = field(default_factory=AbortLimits)
     guidance: bool = True
+    safety_filter: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out_dir", Path(self.out_dir))

@@ -24,7 +24,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -106,6 +106,7 @@ class FlownRun:
     timing: FlightTiming
     video: RunVideo | None = None
     rerun: RerunLog | None = None
+    safety_filter: Mapping[str, Any] | None = None
 
 
 def physics_step_s(model: mujoco.MjModel, data: mujoco.MjData) -> float:
@@ -272,6 +273,7 @@ def finish_outputs(run: FlownRun) -> RunResult:
         r_a_m=params.r_a_m,
         r_s_m=params.r_s_m,
         mpc=run.mpc,
+        safety_filter=run.safety_filter,
         faults=FaultsSummary(
             tuple(ListedFault(f.kind, f.uav, f.t_s, dict(f.params)) for f in run.mission.faults),
             run.faults_injected,

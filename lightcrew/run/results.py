@@ -203,6 +203,7 @@ class RunMetrics:
     r_a_m: float
     r_s_m: float
     mpc: MpcSummary
+    safety_filter: Mapping[str, Any] | None
     faults: FaultsSummary
     events: tuple[RunEvent, ...]
     video: VideoSummary | None
@@ -281,6 +282,7 @@ def to_json(metrics: RunMetrics) -> dict[str, Any]:
         "r_a_m": m.r_a_m,
         "r_s_m": m.r_s_m,
         "mpc": _fields(m.mpc),
+        "safety_filter": m.safety_filter,
         "faults": {
             "listed": [
                 {"kind": f.kind, "uav": f.uav, "t_s": f.t_s, "params": _fault_params(f.params)}

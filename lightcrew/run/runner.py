@@ -39,6 +39,11 @@ from lightcrew.controllers.light_dimmer import LightDimmer
 from lightcrew.controllers.mpc_state import mpc_state
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.plans import StepResult
+from lightcrew.controllers.safety_filter import (
+    InterventionLog,
+    SafetyFilter,
+    SafetyFilterParams,
+)
 from lightcrew.controllers.setpoint_link import SetpointLink
 from lightcrew.evaluation.flight_sampler import FlightSampler, optical_axis
 from lightcrew.evaluation.geom_probes import ContactMonitor
@@ -52,6 +57,8 @@ from lightcrew.run.outputs import FlownRun, finish_outputs
 from lightcrew.run.results import TASK_TIMING_KEYS, FlightTiming, MpcSummary, RunResult
 from lightcrew.run.signals import STOP
 from lightcrew.sim.abort import RunAbortError, check_finite, check_fly_away
+from lightcrew.sim.airframe import hull_reach_m
+from lightcrew.sim.fc_params import FlightControllerParams
 from lightcrew.sim.fleet import Fleet
 from lightcrew.sim.flight_controller import Mode
 from lightcrew.sim.loop import Simulation
@@ -93,6 +100,17 @@ class MissionRun:
             rng=np.random.default_rng([self.seed, 1]),
             guided=config.guidance,
         )
+        self.safety = (
+            SafetyFilter(
+                self.obstacle_map,
+                hull_reach_m=hull_reach_m(),
+                params=SafetyFilterParams.for_flight_controller(FlightControllerParams()),
+            )
+            if config.safety_filter
+            else None
+        )
+        """The 100 Hz safety filter below the MPC (docs/flight.md); None: off."""
+        self.safety_log = InterventionLog()
         self.crew = self.mpc.crew
         """Who flies in the formation now: the MPC, the faults and the runner read this one."""
         self.names = crew_names(mission)
@@ -193,11 +211,24 @@ class MissionRun:
         started = time.perf_counter()
         t = sim.time_s
         cut = self.faults.cut_streams
-        for name, fc in zip(self.names.fleet, sim.controllers, strict=True):
+        states = sim.states() if self.safety is not None else ()
+        for index, (name, fc) in enumerate(zip(self.names.fleet, sim.controllers, strict=True)):
             if name in cut:
                 self._setpoints.pop(name, None)  # no setpoint: no setpoint error either
                 continue
             trajectory, gimbal = self.link.setpoints(name, t)
+            if self.safety is not None:
+                own = states[index]
+                teammates = [
+                    (other, state.position_m, state.velocity_m_s)
+                    for other, state in zip(self.names.fleet, states, strict=True)
+                    if other != name
+                ]
+                filtered = self.safety.filter(
+                    t, name, own.position_m, own.velocity_m_s, trajectory, teammates
+                )
+                self.safety_log.record(filtered.intervention)
+                trajectory = filtered.setpoint
             fc.submit(trajectory)
             fc.submit_gimbal(gimbal)
             self._setpoints[name] = (trajectory, gimbal)
@@ -241,6 +272,10 @@ class MissionRun:
         """The run's timeline: injections, crew reactions, flight-controller events, ours."""
         events = list(self.faults.events) + list(self.run_events)
         events += [RunEvent(e.t_s, e.uav, e.kind, e.detail) for e in self.crew.events]
+        events += [
+            RunEvent(float(e["t"]), e["uav"], e["kind"], e["detail"])
+            for e in self.safety_log.events()
+        ]
         for name, fc in zip(self.names.fleet, self.sim.controllers, strict=True):
             events += [RunEvent(e.time_s, name, f"fc_{e.kind}", e.detail) for e in fc.events]
         return sorted(events, key=lambda e: e.t_s)
@@ -460,6 +495,9 @@ class MissionRun:
             timing=FlightTiming(**self.timing),
             video=self.video,
             rerun=self.rerun,
+            safety_filter=(
+                None if self.safety is None else self.safety_log.summary(self.names.fleet)
+            ),
         )
         return finish_outputs(flown)
 
