@@ -373,8 +373,16 @@ class FormationMPC:
             solver = solvers.followers[j]
             desired = self.desired_positions(j, camera)
             if self.guide is not None:
+                segment = self.reference.segments[
+                    int(self.reference.segment_indices(times[-1:])[0])
+                ]
                 desired = self.guide.follower_reference(
-                    name, states[name].position_m, desired, self._step_targets[1][-1], time_s
+                    name,
+                    states[name].position_m,
+                    desired,
+                    self._step_targets[1][-1],
+                    time_s,
+                    repair=segment.technique != "side_light",
                 )
             solver.set("desired_position", desired)
             solver.set("camera_position", camera.positions_m)

@@ -155,13 +155,15 @@ class FormationGuide:
         desired_m: np.ndarray,
         target_m: np.ndarray,
         time_s: float,
+        repair: bool = True,
     ) -> np.ndarray:
         """The reference (N, 3) for follower ``name`` at ``position_m`` whose formation asks
-        ``desired_m`` (N, 3) while lighting ``target_m`` (3,): repaired, then routed."""
+        ``desired_m`` (N, 3) while lighting ``target_m`` (3,): repaired (unless ``repair`` is
+        False: a raking light's grazing angle is the shot, it is never turned), then routed."""
         state = self._state(name)
         desired = np.asarray(desired_m, dtype=float)
         goal = desired[-1]
-        if self.place_ok(goal[None], target_m)[0]:
+        if not repair or self.place_ok(goal[None], target_m)[0]:
             if state.repaired:
                 state.repaired = False
                 self._event(time_s, name, "place_restored", "its formation place is usable again")
