@@ -46,6 +46,10 @@ c = 0.5 m and a 1.6 m gate up to c = 0.7 m (0.6–0.8 m depending on where the n
 :meth:`RouteGraph.passage_clearance` therefore reports a lower bound of the widest clearance at
 which two points stay connected, within about spacing/2 of the truth, and the opening's width
 measured exactly at the narrow place. Deterministic: no randomness anywhere.
+
+One piece (over 400 lines, a reason kept on purpose): the distance field, the edge
+certificates, the C search and the passage report share the grid's indexing and caches; split,
+each would re-derive the node layout. A split along those lines is the next cleanup.
 """
 
 from __future__ import annotations

@@ -65,6 +65,9 @@ constraints that contradict each other (a gap narrower than both margins: the pr
 only comes as close as it can, ``Intervention.feasible`` False).
 ``tests/test_safety_filter.py`` checks it in closed loop, to 1e-9 m, for a plant that brakes at
 exactly ``brake_accel_m_s2`` and for a PX4-like one (velocity P 1.8, 30° tilt, 0.2 s lag).
+
+One piece (over 400 lines): the limit law, the projection onto the safe velocities and the
+write-back into the setpoint are one computation per call; the records and the log follow it.
 """
 
 from __future__ import annotations

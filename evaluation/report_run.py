@@ -6,6 +6,9 @@
 :class:`SegmentRow` per path segment, the video timeline, the events, the mission's parameters
 and the versions. The frame of each scored segment is cut out of its contact sheet (the sheet's
 first panel) into ``report_files/frame_<k>.png``.
+
+One piece (over 400 lines): the run page's sections read the same run folder and share its
+formatting helpers; the templates hold the markup.
 """
 
 from __future__ import annotations

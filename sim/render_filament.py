@@ -33,6 +33,9 @@ Without ``libvulkan.so.1`` Filament aborts the process, so :func:`check_vulkan` 
 raises :class:`~lightcrew.sim.render.RenderBackendError` naming the packages to install. There is
 no fallback to the classic renderer. Segmentation (geometry, not light) is drawn by a classic
 renderer kept beside the Filament one.
+
+One piece (over 400 lines): the Filament scene, its lights in candela, the exposure model and
+the read-backs work around the same mjrf behaviours (documented inline).
 """
 
 from __future__ import annotations
