@@ -63,7 +63,8 @@ def test_a_mission_whose_lights_cannot_start_is_refused_at_validate(tmp_path) ->
     from tests.test_mission import TINY_MISSION, write_mission
 
     text = TINY_MISSION.replace(
-        'followers = ["key", "fill"]', 'followers = ["key", "fill"]\n\n[limits]\nr_a_m = 3.0\nr_s_m = 6.0\n'
+        'followers = ["key", "fill"]',
+        'followers = ["key", "fill"]\n\n[limits]\nr_a_m = 3.0\nr_s_m = 6.0\n',
     )
     with pytest.raises(MissionError, match=r"path\[0\]\.position_m.*key light has nowhere"):
         load_mission(write_mission(tmp_path, text))
