@@ -91,4 +91,16 @@ def run(args: argparse.Namespace) -> int:
     for failure in summary.get("failures", []):
         print(f"  failed {failure['run_id']}: {failure['error']}")
     print(f"results: {args.out / 'results.parquet'}, summary: {args.out / 'summary.json'}")
+    _write_report(args.out)
     return 1 if summary.get("failed") else 0
+
+
+def _write_report(out: Path) -> None:
+    """report.html of the batch (and of each run without one); a failure never costs the
+    batch's results: it is printed, and ``lightcrew report DIR`` rebuilds the page."""
+    from lightcrew.evaluation.report import write_batch_report
+
+    try:
+        print(f"report: {write_batch_report(out)}")
+    except Exception as error:  # noqa: BLE001 - the results above are already written
+        print(f"report.html not written ({error}); rebuild it with: lightcrew report {out}")

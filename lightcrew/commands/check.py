@@ -189,6 +189,7 @@ def run(args: argparse.Namespace) -> int:
                 duration_s=args.duration,
                 scoring=args.score,
                 guidance=not args.no_guidance,
+                safety_filter=not args.no_safety_filter,
             )
             jobs.append((mission, seed, config))
     if args.workers == 1 or len(jobs) == 1:

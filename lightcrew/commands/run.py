@@ -55,6 +55,11 @@ def add_guidance_argument(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="fly the paper's MPC alone: no place repair, no routes round obstacles (docs/mpc.md)",
     )
+    parser.add_argument(
+        "--no-safety-filter",
+        action="store_true",
+        help="send the plans' setpoints unfiltered (the 100 Hz safety filter, docs/flight.md)",
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -157,6 +162,7 @@ def run(args: argparse.Namespace) -> int:
             trajectory_format="csv" if args.csv else "parquet",
             scoring=not args.no_scoring,
             guidance=not args.no_guidance,
+            safety_filter=not args.no_safety_filter,
         )
     except ValueError as error:
         raise InputError(
