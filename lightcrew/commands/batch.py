@@ -102,5 +102,5 @@ def _write_report(out: Path) -> None:
 
     try:
         print(f"report: {write_batch_report(out)}")
-    except Exception as error:  # noqa: BLE001 - the results above are already written
+    except Exception as error:  # the results above are already written
         print(f"report.html not written ({error}); rebuild it with: lightcrew report {out}")
