@@ -198,7 +198,11 @@ class FormationGuide:
         goal = reference[-1]
         starts = np.vstack([position, position])
         ends = np.vstack([reference[0], goal])
-        clear = self.graph.lines_are_clear(starts, ends, self.graph.clearance_m)
+        # Blocked means an obstacle between: a UAV (or a reference) already inside the margin,
+        # as a raking light hugging its wall is, is not rerouted for being there.
+        ends_clearance = float(np.min(self.graph.distance(np.vstack([position, goal]))))
+        line_clearance = max(min(self.graph.clearance_m, ends_clearance - 0.05), 0.02)
+        clear = self.graph.lines_are_clear(starts, ends, line_clearance)
         if bool(np.all(clear)):
             if state.routed:
                 state.routed = False
