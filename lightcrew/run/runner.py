@@ -419,7 +419,7 @@ class MissionRun:
                 elapsed = time.perf_counter() - wall_started
                 progress.n = round(sim.time_s, 1)
                 progress.set_postfix_str(
-                    f"RTF {sim.time_s / max(elapsed, 1e-9):.1f}, OoI "
+                    f"RTF {sim.time_s / max(elapsed, 1e-9):.2f}, OoI "
                     f"{self.mission.path.ooi_at(sim.time_s)}",
                     refresh=False,
                 )
