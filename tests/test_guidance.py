@@ -58,12 +58,8 @@ def test_a_place_against_the_pier_is_repaired_on_the_same_geometry() -> None:
     assert not guide.place_ok(place[None], target)[0]
     repaired = guide.repair_place(place, target)
     assert repaired is not None and world.signed_distance(repaired[None])[0] >= 0.5
-    turn = np.degrees(
-        np.arctan2(
-            np.cross((place - target)[:2], (repaired - target)[:2]),
-            np.dot((place - target)[:2], (repaired - target)[:2]),
-        )
-    )
+    a, b = (place - target)[:2], (repaired - target)[:2]
+    turn = np.degrees(np.arctan2(a[0] * b[1] - a[1] * b[0], float(np.dot(a, b))))
     assert abs(turn) <= 12.0 + 1e-9  # inside the lighting gate's 15° tolerance
 
 
