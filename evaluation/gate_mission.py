@@ -83,6 +83,7 @@ def gate_segments(mission: Mission, scene: SceneInfo) -> tuple[GateSegment, ...]
                 s.light_distance_min_m,
                 s.light_distance_max_m,
                 roles,
+                s.settle_s,
             )
         )
     return tuple(out)

@@ -122,6 +122,8 @@ class GateSegment:
     light_distance_min_m: float
     light_distance_max_m: float
     roles: tuple[RoleRequest, ...]
+    settle_s: float | None = None
+    """The segment's own settle time, s (the mission's ``settle_s``); None: the gate's."""
 
     def __post_init__(self) -> None:
         if not self.t_end_s > self.t_start_s:

@@ -112,7 +112,7 @@ def _gate_segment(
     params: GateParams,
     faults: Sequence[FaultSpan],
 ) -> SegmentHeld:
-    start, end = segment.window(params.settle_s)
+    start, end = segment.window(params.settle_s if segment.settle_s is None else segment.settle_s)
     time = flight.time_s
     last = math.isclose(end, float(time[-1]), abs_tol=1e-9) if len(time) else False
     inside = (time >= start - 1e-9) & ((time < end - 1e-9) | last & (time <= end + 1e-9))

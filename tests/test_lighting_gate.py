@@ -534,3 +534,18 @@ def test_from_run_folder(tmp_path):
     )
     for a, b in zip(held, memory, strict=True):
         assert a.to_json() == b.to_json()
+
+
+def test_a_segments_own_settle_time_opens_its_window_later():
+    """A key off its place for the first 15 s (still flying there): lost with the gate's 10 s
+    settle, lit when the mission says filming starts at 15 s (capped at half the segment)."""
+    key = np.broadcast_to(place("key"), (len(TIME), 3)).copy()
+    key[TIME < 15.0] = place("key", chi_deg=-45.0 + 40.0)
+    flown = flight(key, place("fill"))
+    world = ObstacleMap.from_obstacles([])
+    (default,) = lighting_gate([segment()], flown, world, PHOTOMETRY)
+    (settled,) = lighting_gate([segment(settle_s=15.0)], flown, world, PHOTOMETRY)
+    (capped,) = lighting_gate([segment(settle_s=25.0)], flown, world, PHOTOMETRY)
+    assert default.shot_lost and default.roles["key"].lit_fraction == pytest.approx(0.75, abs=0.01)
+    assert not settled.shot_lost and settled.roles["key"].lit_fraction == 1.0
+    assert capped.window_s == (15.0, 30.0)  # at most half of the segment is skipped

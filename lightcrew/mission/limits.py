@@ -29,6 +29,7 @@ PHYSICAL_RANGES: dict[str, FieldRange] = {
     "t_start_s": FieldRange(0.0, MAX_MISSION_DURATION_S, "a mission is at most 1 h of flight"),
     "t_end_s": FieldRange(0.0, MAX_MISSION_DURATION_S, "a mission is at most 1 h of flight"),
     "hold_s": FieldRange(0.0, MAX_MISSION_DURATION_S, "a mission is at most 1 h of flight"),
+    "settle_s": FieldRange(0.0, MAX_MISSION_DURATION_S, "a mission is at most 1 h of flight"),
     "target_lux": FieldRange(
         0.0, 10_000.0, "conservation lighting asks 50-200 lux; 10 klux is studio daylight"
     ),

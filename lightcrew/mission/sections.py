@@ -44,6 +44,7 @@ TOP_LEVEL_KEYS = ("mission", "path", "segment", "formation", "limits", "mpc", "f
 MISSION_KEYS = ("name", "scene", "seed", "hold_s")
 WAYPOINT_KEYS = ("t_s", "position_m")
 SEGMENT_KEYS = (
+    "settle_s",
     "t_start_s",
     "t_end_s",
     "ooi",
@@ -244,6 +245,7 @@ def read_segments(
                 dose_limit_lux_h=block.optional_number(
                     "dose_limit_lux_h", positive=True, unit="lux·h"
                 ),
+                settle_s=block.optional_number("settle_s", unit="s"),
             )
         )
     _check_coverage(root, segments, float(times_s[0]), float(times_s[-1]))

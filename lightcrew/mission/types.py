@@ -63,6 +63,8 @@ class Segment:
     light_distance_min_m, light_distance_max_m: bounds on each light's distance to the target, m.
     dose_limit_lux_h: conservation limit on the light dose of this OoI over the mission, lux·h,
         or None (no limit: stone, metal, mosaic).
+    settle_s: time after the segment's start before its filming window opens, s (the crew flies
+        to the new places first; at most half the segment counts), or None (the gate's 10 s).
     """
 
     t_start_s: float
@@ -74,6 +76,7 @@ class Segment:
     light_distance_min_m: float
     light_distance_max_m: float
     dose_limit_lux_h: float | None = None
+    settle_s: float | None = None
 
     @property
     def duration_s(self) -> float:

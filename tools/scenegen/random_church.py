@@ -37,7 +37,8 @@ CRUISE_SPEED_M_S = 0.45
 DWELL_S = (14.0, 20.0)
 """Time the camera holds each viewpoint, s (at least the transit time plus the margin below)."""
 SETTLE_MARGIN_S = 12.0
-"""Hold time beyond the transit time, s: the followers settle into their places."""
+"""Time after the camera arrives before filming starts, s: the followers settle into their
+places (each segment's ``settle_s`` = its transit time + this)."""
 
 
 def _fmt(values) -> str:
@@ -437,13 +438,15 @@ def generate_mission(church: Church, rng: np.random.Generator, scene_ref: str) -
             t += 6.0
             waypoints.append((t, view, "back to the viewpoint"))
             infeasible_done = True
-        # The camera holds at least as long as it flew here (plus the followers' settling):
-        # the filming window, the segment's later part, then falls inside the hold.
-        dwell = max(float(rng.uniform(*DWELL_S)), (t - seg_start) + SETTLE_MARGIN_S)
+        # Filming starts when the camera has arrived and the lights have had time to follow
+        # (the segment's settle_s); the hold is at least that long, so the filming window is
+        # at least half of the segment.
+        settle = (t - seg_start) + SETTLE_MARGIN_S
+        dwell = max(float(rng.uniform(*DWELL_S)), settle)
         t += dwell
         waypoints.append((t, view + np.array([0.0, 0.0, 0.05]), f"hold on {ooi.ident}"))
         technique = techniques[index % 2]
-        segments.append((seg_start, t, ooi, technique))
+        segments.append((seg_start, t, ooi, technique, settle))
     if not infeasible_done:  # a chapel without columns: a waypoint inside the grille
         lo = (church.opening_y_m or (0.0, 0.0))[0]
         bad = np.array([church.opening_x_m or 0.0, lo - 0.6, min(2.0, cruise_z)])
@@ -471,7 +474,7 @@ def generate_mission(church: Church, rng: np.random.Generator, scene_ref: str) -
             f"position_m = [{p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}]{comment}",
             "",
         ]
-    for t0, t1, ooi, technique in segments:
+    for t0, t1, ooi, technique, settle in segments:
         lux = 150.0 if ooi.kind in ("altar", "column", "screen") else 100.0
         lines += [
             "[[segment]]",
@@ -479,6 +482,7 @@ def generate_mission(church: Church, rng: np.random.Generator, scene_ref: str) -
             f"t_end_s = {t1:.1f}",
             f'ooi = "{ooi.ident}"',
             f'technique = "{technique}"',
+            f"settle_s = {settle:.1f}   # the camera arrives, the lights follow, then it films",
             f"target_lux = {lux:.1f}",
             "light_distance_min_m = 1.5",
             "light_distance_max_m = 8.0",
