@@ -464,6 +464,7 @@ def generate_mission(church: Church, rng: np.random.Generator, scene_ref: str) -
         "",
         "[formation]",
         'followers = ["key", "fill"]',
+        "side_angle_deg = 80.0   # raking light 10° off the surface, as conservators set it",
         "",
     ]
     for t_s, p, note in waypoints:
