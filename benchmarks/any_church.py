@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -33,20 +32,13 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools"))
 
+from machine_info import cpu_model  # noqa: E402
 from scenegen.random_church import write_church  # noqa: E402
 
 
 def machine() -> dict[str, object]:
     """CPU model, core count and load when the benchmark started."""
-    model = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": model, "cores": os.cpu_count(), "load_at_start": os.getloadavg()[0]}
+    return {"cpu": cpu_model(), "cores": os.cpu_count(), "load_at_start": os.getloadavg()[0]}
 
 
 def fly(mission: Path, out: Path, timeout_s: float) -> dict[str, object]:

@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine_info import cpu_model  # benchmarks/machine_info.py, beside this script
 
 from lightcrew.controllers import codegen_cache
 from lightcrew.controllers.formation_mpc import (
@@ -59,14 +60,7 @@ COST_FLOOR = 1e-3
 
 
 def _machine() -> str:
-    model = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    model = cpu_model()
     return (
         f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
         f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
+from machine_info import cpu_model  # benchmarks/machine_info.py, beside this script
 
 import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco renders
 from lightcrew.evaluation.light_renders import ScoringScene
@@ -47,13 +48,7 @@ VIDEO_SHADOW_SIZE = 1024
 
 
 def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    return cpu_model()
 
 
 def _gpu() -> str:

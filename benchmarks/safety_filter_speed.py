@@ -38,6 +38,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from machine_info import cpu_model  # benchmarks/machine_info.py, beside this script
 
 import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco is imported elsewhere
 from lightcrew.controllers.obstacle_map import ConvexObstacle, ObstacleMap
@@ -177,14 +178,7 @@ def main() -> None:
           f"{results['_map']['compiled_kernel']}; load average {load_before[0]:.1f} -> "
           f"{load_after[0]:.1f} on {os.cpu_count()} cores")  # fmt: skip
     if args.json:
-        cpu = platform.processor() or platform.machine()
-        try:
-            for line in Path("/proc/cpuinfo").read_text().splitlines():
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-        except OSError:
-            pass
+        cpu = cpu_model()
         payload = {
             "benchmark": "safety_filter_speed",
             "cases": {k: v for k, v in results.items() if not k.startswith("_")},

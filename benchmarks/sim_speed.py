@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import mujoco
+from machine_info import cpu_model  # benchmarks/machine_info.py, beside this script
 
 from lightcrew.sim.fleet import Fleet, UavSpec
 from lightcrew.sim.flight_controller import Mode
@@ -217,14 +218,7 @@ def measure_tour(repeats: int) -> dict[str, object]:
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return (
         f"{cpu}, {cores} cores, Python {platform.python_version()}, mujoco {mujoco.__version__}, "

@@ -7,12 +7,11 @@ World frame ENU, metres; angles in radians.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from lightcrew.controllers.light_dimmer import MIN_GAIN_LUX_PER_CD
 from lightcrew.controllers.obstacle_map import ObstacleMap
+from lightcrew.controllers.safety_geometry import bounding_radius_m
 from lightcrew.evaluation.gate_types import SpotPhotometry
 from lightcrew.photometry import spot_factor
 
@@ -125,7 +124,7 @@ def rays_blocked(
     length = full - target_margin_m
     # Cull: the obstacles some segment passes within its bounding sphere (+ hit_m) of.
     centres = np.array([o.position_m for o in obstacle_map.obstacles], dtype=float)
-    radius = np.array([_bounding_radius(o) for o in obstacle_map.obstacles])
+    radius = np.array([bounding_radius_m(o) for o in obstacle_map.obstacles])
     along = np.clip(
         np.einsum("mi,mni->mn", unit, centres[None] - starts[:, None]), 0, full[:, None]
     )
@@ -156,23 +155,6 @@ def rays_blocked(
         t[rows] += np.maximum(distance, hit_m)  # never past the nearest surface: no step-over
         active[rows[hit | (t[rows] >= length[rows])]] = False
     return blocked, blocker
-
-
-def _bounding_radius(obstacle) -> float:
-    """Radius of a sphere about the obstacle's centre that contains it, m."""
-    size = np.resize(np.asarray(obstacle.size_m, dtype=float), 3)
-    if obstacle.kind == "box":
-        return float(np.linalg.norm(size))
-    if obstacle.kind == "sphere":
-        return float(size[0])
-    if obstacle.kind == "cylinder":
-        return float(math.hypot(size[0], size[1]))
-    if obstacle.kind == "capsule":
-        return float(size[0] + size[1])
-    if obstacle.kind == "ellipsoid":
-        return float(size.max())
-    vertices = np.asarray(obstacle.hull_triangles, dtype=float).reshape(-1, 3)
-    return float(np.linalg.norm(vertices, axis=-1).max())
 
 
 __all__ = [
