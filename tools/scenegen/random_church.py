@@ -132,7 +132,9 @@ class _Writer:
         ET.SubElement(body, "geom", {"class": "collision", **text})
 
     def site(self, body: ET.Element, name: str, pos, zaxis) -> None:
-        ET.SubElement(body, "site", name=name, pos=_fmt(pos), zaxis=_fmt(zaxis), size="0.05")
+        ET.SubElement(
+            body, "site", name=name, pos=_fmt(pos), zaxis=_fmt(zaxis), size="0.03", group="4"
+        )
 
     def text(self) -> str:
         ET.indent(self.root)
