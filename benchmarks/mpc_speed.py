@@ -1,6 +1,7 @@
 """Speed and optimality of the formation MPC in a receding-horizon loop through a cluttered church.
 
     python benchmarks/mpc_speed.py --json FILE [--steps 300] [--warm-cache]
+        [--reference-steps 8] [--ipopt-steps 8]
 
 Flies the bundled Saint Nicholas tour (27 convex obstacles from ``ObstacleMap.from_model``,
 walls included) with the MPC's own arc model as the plant, for 1 leader + 2 followers and for
@@ -17,6 +18,13 @@ in one control step), ``glue_ms_median`` (the rest of the step's Python work), `
 closer than r_a to an obstacle, exact map distances, or to a teammate's plan, or within d_a of
 the camera's view pyramid) and solve statuses. Cold compile times are measured in a fresh cache
 folder unless ``--warm-cache``.
+
+So that the benchmark finishes in minutes on a 2-core machine (the full reference took more than
+25 minutes of CPU), the fast loop runs all ``--steps`` steps, but the IPOPT reference re-solves
+the problems of a fixed sample of ``--reference-steps`` steps spread evenly over the loop (the
+same steps every run), and the IPOPT backend's own loop flies the first ``--ipopt-steps`` steps;
+``reference`` in the JSON names both (0: every step, as before). It prints the machine (CPU, load
+at start) and its own wall time, also written as ``wall_s``.
 """
 
 from __future__ import annotations
@@ -134,8 +142,20 @@ def _suboptimality(calls) -> list[tuple[str, float]]:
     return values
 
 
+def reference_steps(steps: int, sample: int) -> list[int]:
+    """The fixed, evenly spread sample of ``sample`` step indices of ``steps`` (0: all)."""
+    if sample <= 0 or sample >= steps:
+        return list(range(steps))
+    return sorted({int(k + 0.5) for k in np.linspace(0, steps - 1, sample)})
+
+
 def run(
-    config: str, backend: str, steps: int, check_optimality: bool, interleave: bool = False
+    config: str,
+    backend: str,
+    steps: int,
+    check_optimality: bool,
+    interleave: bool = False,
+    checked_steps: list[int] | None = None,
 ) -> dict:
     mission, scene, model = load_mission_and_scene(default_mission())
     obstacles = ObstacleMap.from_model(model)
@@ -155,6 +175,7 @@ def run(
     step_ms, glue_ms, subopt, pending, violations = [], [], [], [], 0
     statuses: dict[str, int] = {}
     relaxed = 0
+    checked = set(range(steps) if checked_steps is None else checked_steps)
     try:
         for k in range(steps):
             mpc.solve_log.clear()
@@ -166,9 +187,9 @@ def run(
             for solve in result.solves:
                 statuses[solve.status] = statuses.get(solve.status, 0) + 1
                 relaxed += solve.relaxed_m > 0
-            if check_optimality and interleave:
+            if check_optimality and k in checked and interleave:
                 subopt += _suboptimality(calls)
-            elif check_optimality:
+            elif check_optimality and k in checked:
                 pending += calls  # re-solved after the loop
             states = advance_states(result.plans, mpc.params.applied_steps)
     finally:
@@ -202,6 +223,7 @@ def run(
         report["subopt_p95"] = float(np.percentile(values, 95))
         report["subopt_max"] = float(values.max())
         report["subopt_mean"] = float(values.mean())
+        report["subopt_solves_checked"] = len(values)
         for kind in sorted({k for k, _ in subopt}):
             of_kind = np.array([v for k, v in subopt if k == kind])
             report[f"subopt_p95_{kind}"] = float(np.percentile(of_kind, 95))
@@ -216,25 +238,46 @@ def main() -> None:
     parser.add_argument(
         "--interleave", action="store_true", help="re-solve with IPOPT between steps (cold caches)"
     )
+    parser.add_argument(
+        "--reference-steps",
+        type=int,
+        default=8,
+        help="steps whose solves IPOPT re-solves for the optimality check (0: all)",
+    )
+    parser.add_argument(
+        "--ipopt-steps", type=int, default=8, help="steps of the IPOPT backend's loop (0: --steps)"
+    )
     args = parser.parse_args()
+    started = time.perf_counter()
+    checked = reference_steps(args.steps, args.reference_steps)
+    ipopt_steps = args.steps if args.ipopt_steps <= 0 else min(args.ipopt_steps, args.steps)
     with tempfile.TemporaryDirectory() as cold_cache:
         if not args.warm_cache:
             os.environ["LIGHTCREW_CACHE_DIR"] = cold_cache
         results: dict = {"machine": _machine(), "optimality_checks_interleaved": args.interleave}
+        print(f"machine: {results['machine']}", flush=True)
+        results["reference"] = {
+            "optimality_steps": checked,
+            "ipopt_backend_steps": ipopt_steps,
+            "note": "subopt_* from IPOPT re-solves of the fast backend's solves at these steps "
+            "only (a fixed sample); the ipopt backend flies the first ipopt_backend_steps steps",
+        }
         for config in CONFIGURATIONS:
             results[config] = {}
             for backend in ("fast", "ipopt"):
-                print(f"{config} {backend}: {args.steps} steps ...", flush=True)
+                steps = args.steps if backend == "fast" else ipopt_steps
+                print(f"{config} {backend}: {steps} steps ...", flush=True)
                 results[config][backend] = run(
-                    config, backend, args.steps, backend == "fast", args.interleave
+                    config, backend, steps, backend == "fast", args.interleave, checked
                 )
                 print(json.dumps(results[config][backend], indent=1), flush=True)
             fast, ipopt = results[config]["fast"], results[config]["ipopt"]
             results[config]["ipopt_over_fast_step_ms_median"] = (
                 ipopt["step_ms_median"] / fast["step_ms_median"]
             )
+    results["wall_s"] = round(time.perf_counter() - started, 1)
     args.json.write_text(json.dumps(results, indent=2))
-    print(f"wrote {args.json}")
+    print(f"wall {results['wall_s']} s; wrote {args.json}")
 
 
 if __name__ == "__main__":

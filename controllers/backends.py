@@ -193,6 +193,7 @@ def build_problems(keys: list[tuple[str, int, int, int]]) -> dict[tuple, tuple]:
     builders = {
         "leader_position": leader_position_problem,
         "follower_position": follower_position_problem,
+        "follower_position_nearest": lambda n, o, s: follower_position_problem(n, o, s, True),
         "heading": lambda n, o, s: heading_problem(n),
         "camera_heading": lambda n, o, s: camera_heading_problem(n, o),
     }

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lightcrew.controllers.view_pyramid import side_normals
 from lightcrew.photometry import distance_for_illuminance
 
 TECHNIQUES = ("three_point", "side_light")
@@ -45,6 +46,20 @@ _ROLE_ANGLE_DEG = {
     "three_point": {"key": -45.0, "fill": 45.0, "back": 180.0},
     "side_light": {"key": -90.0, "side": -90.0, "fill": 90.0, "back": 180.0},
 }
+
+
+@dataclass(frozen=True)
+class ViewClearance:
+    """How far a light's place keeps out of the camera's view: the pyramid the MPC keeps the
+    lights out of (half-angles with the pointing margin, rad) and the clearance of a light's
+    body origin from it at which the MPC's view barrier stops acting (d_s plus the hull
+    reach), m. Beyond the paper (docs/mpc.md): a place inside the barrier's reach is one the
+    MPC cannot hold, so the light would settle wherever the barrier and the formation term
+    balance, off its angle or distance."""
+
+    half_h_rad: float
+    half_v_rad: float
+    clearance_m: float
 
 
 @dataclass(frozen=True)
@@ -201,6 +216,40 @@ def bearing_rad(position_m: np.ndarray, target_m: np.ndarray) -> np.ndarray:
     return gimbal_angles_to_target(position_m, target_m)[0]
 
 
+def distance_clear_of_view_m(
+    camera_m: np.ndarray,
+    target_m: np.ndarray,
+    direction: np.ndarray,
+    distance_m: np.ndarray,
+    view: ViewClearance,
+    offset_m: np.ndarray | None = None,
+) -> np.ndarray:
+    """The nearest distance ≥ ``distance_m`` along ``direction`` from ``target_m`` whose point
+    clears the view pyramid (apex ``camera_m``, aimed at ``target_m``) by ``view.clearance_m``,
+    (N,) m; ``distance_m`` itself where it already does or where no distance along the ray does
+    (the MPC's barrier alone then decides). ``offset_m`` (N, 3): added to the place (height).
+
+    The pyramid's signed distance ``s(d) = max_i (b_i + d·a_i)`` is piecewise linear along the
+    ray (``n_i`` the side normals, ``b_i = n_i·(o + offset − c)``, ``a_i = n_i·u``), so the
+    answer is ``min over a_i > 0 of (clearance − b_i)/a_i`` when ``s(d0)`` falls short.
+    """
+    camera = np.asarray(camera_m, dtype=float)
+    target = np.asarray(target_m, dtype=float)
+    look = target - camera
+    yaw = np.arctan2(look[:, 1], look[:, 0])
+    pitch = np.arctan2(look[:, 2], np.hypot(look[:, 0], look[:, 1]))
+    normals = side_normals(yaw, pitch, view.half_h_rad, view.half_v_rad)  # (N, 4, 3)
+    base = target - camera if offset_m is None else target + offset_m - camera
+    b = np.einsum("nij,nj->ni", normals, base)
+    a = np.einsum("nij,nj->ni", normals, np.asarray(direction, dtype=float))
+    d0 = np.asarray(distance_m, dtype=float)
+    clear = np.max(b + d0[:, None] * a, axis=-1) >= view.clearance_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        needed = np.where(a > 1e-9, (view.clearance_m - b) / a, np.inf)
+    pushed = np.maximum(np.min(needed, axis=-1), d0)
+    return np.where(clear | ~np.isfinite(pushed), d0, pushed)
+
+
 def desired_light_positions_along(
     camera_m: np.ndarray,
     ooi_target_m: np.ndarray,
@@ -212,12 +261,16 @@ def desired_light_positions_along(
     distance_max_m: np.ndarray,
     intensity_cd: float,
     height_offset_m: float = 0.0,
+    view: ViewClearance | None = None,
 ) -> np.ndarray:
     """:func:`desired_light_position` for N points at once, each with its own segment data.
 
     All arrays are per point, (N, 3) or (N,): role angle χ and elevation (rad), the role's
     illuminance (lux) and distance bounds (m). The distance follows from the illuminance at the
-    light's incidence on the OoI surface. Returns (N, 3) world positions, m.
+    light's incidence on the OoI surface; with ``view`` it is then lengthened, up to the
+    distance bound, until the place clears the camera's view (:func:`distance_clear_of_view_m`:
+    the light keeps its angle and the dimmer gives it more power). Returns (N, 3) world
+    positions, m.
     """
     a = horizontal_unit(np.asarray(ooi_target_m) - np.asarray(camera_m))
     c, s = np.cos(role_angle), np.sin(role_angle)
@@ -228,6 +281,9 @@ def desired_light_positions_along(
     normal = np.asarray(ooi_normal, dtype=float)
     incidence = np.maximum(np.sum(direction * normal, axis=-1), 0.0)
     distance = np.clip(np.sqrt(intensity_cd * incidence / role_lux), distance_min_m, distance_max_m)
-    position = np.asarray(ooi_target_m) + distance[:, None] * direction
-    position[:, 2] += np.where(elevation_rad == 0.0, height_offset_m, 0.0)
-    return position
+    offset = np.zeros_like(direction)
+    offset[:, 2] = np.where(elevation_rad == 0.0, height_offset_m, 0.0)
+    if view is not None:
+        pushed = distance_clear_of_view_m(camera_m, ooi_target_m, direction, distance, view, offset)
+        distance = np.minimum(pushed, np.maximum(distance, distance_max_m))
+    return np.asarray(ooi_target_m) + distance[:, None] * direction + offset

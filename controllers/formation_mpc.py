@@ -45,6 +45,7 @@ from lightcrew.controllers.mpc_setup import (
     ProblemSolver,
     SolverSetup,
     build_solvers,
+    view_clearance,
 )
 from lightcrew.controllers.params import MPCParams
 from lightcrew.controllers.plans import Plan, SolveResult, StepResult, UAVState, hover_plan
@@ -81,6 +82,7 @@ class FormationMPC:
         *,
         rng: np.random.Generator | None = None,
         guide: FormationGuide | None = None,
+        keep_shot: bool = False,
     ) -> None:
         formation = FormationSetup() if formation is None else formation
         solver = SolverSetup() if solver is None else solver
@@ -102,6 +104,13 @@ class FormationMPC:
             formation.geometry,
             formation.intensity_cd,
             formation.offsets_m(),
+            (
+                view_clearance(
+                    params, formation.fov_horizontal_deg, formation.aspect, formation.hull_reach_m
+                )
+                if keep_shot
+                else None
+            ),
         )
         self._desired_for: Plan | None = None
         p = params
@@ -119,6 +128,14 @@ class FormationMPC:
         self._others_buffer = np.full((self.solvers.slots, n, 3), FAR_AWAY_M)
         self._near_obstacles: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._step_targets: tuple[float, np.ndarray] = (math.nan, np.zeros((n, 3)))
+        self._avoiding: set[tuple[str, str]] = set()
+        """(UAV, lost member) pairs whose ``avoiding_lost`` reaction is recorded."""
+        self.keep_shot = keep_shot
+        """True: two additions beyond the paper that keep the shot (docs/mpc.md): every plan
+        frames the segment filmed now until its end (the shot holds until the cut, where the
+        paper's plan points past a segment's end already frame the next OoI), and each light's
+        place is moved out along its bearing until it clears the camera's view barrier.
+        False: the paper's references."""
         self.guide = guide
         """Place repair and routes above the paper's problems (:mod:`.guidance`); None: the
         paper's references as they are."""
@@ -146,7 +163,9 @@ class FormationMPC:
 
     def desired_positions_all(self, leader_plan: Plan) -> np.ndarray:
         """p_j,d(k) of every follower along the leader's plan, vectorised, (F, N, 3) m."""
-        return self.tables.desired_positions_all(leader_plan, self._ooi_targets(leader_plan))
+        return self.tables.desired_positions_all(
+            leader_plan, self._ooi_targets(leader_plan), self._shot_now_s()
+        )
 
     # -- lifecycle ---------------------------------------------------------------------------
     def reset(self, time_s: float, states: Mapping[str, UAVState]) -> None:
@@ -286,12 +305,17 @@ class FormationMPC:
         found = self.obstacles.nearest_many(near, self.obstacle_slots)
         self._near_obstacles = dict(zip(solved, found, strict=True))
 
+    def _shot_now_s(self) -> float | None:
+        """This step's time when the shot holds until its cut (:attr:`keep_shot`), else None."""
+        start_s = self._step_targets[0]
+        return start_s if self.keep_shot and not math.isnan(start_s) else None
+
     def _ooi_targets(self, plan: Plan) -> np.ndarray:
         """OoI targets at ``plan``'s transition points, (N, 3) m (this step's, computed once)."""
         start_s, targets = self._step_targets
         if plan.start_time_s == start_s and plan.horizon_steps == len(targets):
             return targets
-        return self.reference.ooi_targets(plan.times_s)
+        return self.reference.ooi_targets(plan.times_s, self._shot_now_s())
 
     def _solve_heading(
         self, solver: ProblemSolver, plan: Plan, warm: Plan, state: UAVState, log: bool = True
@@ -332,7 +356,8 @@ class FormationMPC:
         p = self.params
         solvers, halted = self.solvers, self.crew.halted
         times = time_s + p.step_s * np.arange(1, p.horizon_steps + 1)
-        self._step_targets = (time_s, self.reference.ooi_targets(times))
+        now_s = time_s if self.keep_shot else None
+        self._step_targets = (time_s, self.reference.ooi_targets(times, now_s))
         self._find_near_obstacles(states)
         results: list[SolveResult] = []
         leader_state = states[LEADER]
@@ -348,6 +373,7 @@ class FormationMPC:
                 solvers.leader, LEADER, leader_state, time_s, expert[-1]
             )
             plan = self._braked(LEADER, plan, outcome, leader_state, time_s)
+            self._note_lost_nearby(LEADER, plan, time_s)
             results.append(_result(LEADER, "leader_position", outcome))
             solvers.camera.set("camera_position", plan.positions_m)
             solvers.camera.set("others", self._others(LEADER))
@@ -374,7 +400,7 @@ class FormationMPC:
             desired = self.desired_positions(j, camera)
             if self.guide is not None:
                 segment = self.reference.segments[
-                    int(self.reference.segment_indices(times[-1:])[0])
+                    int(self.reference.segment_indices(times[-1:], now_s)[0])
                 ]
                 desired = self.guide.follower_reference(
                     name,
@@ -393,6 +419,7 @@ class FormationMPC:
                 solver, name, states[name], time_s, desired[-1]
             )
             f_plan = self._braked(name, f_plan, outcome, states[name], time_s)
+            self._note_lost_nearby(name, f_plan, time_s)
             results.append(_result(name, "follower_position", outcome))
             f_plan, outcome = self._solve_heading(solvers.lights[j], f_plan, f_warm, states[name])
             results.append(_result(name, "light_heading", outcome))
@@ -405,6 +432,22 @@ class FormationMPC:
         solver_ms = sum(r.solve_time_ms for r in results) + extra_solver_ms
         total_ms = (time.perf_counter() - started) * 1e3
         return StepResult(time_s, dict(self.plans), tuple(results), solver_ms, total_ms - solver_ms)
+
+    def _note_lost_nearby(self, name: str, plan: Plan, time_s: float) -> None:
+        """The reaction to a lost teammate, as an event: ``avoiding_lost`` the first time
+        ``name``'s plan comes within r_s of a lost member (seen as a static obstacle), once per
+        pair and loss. Reads the plans only: nothing flown changes."""
+        self._avoiding = {pair for pair in self._avoiding if pair[1] in self.crew.lost}
+        for lost in self.crew.lost:
+            if (name, lost) in self._avoiding or lost == name:
+                continue
+            other = self._view_positions[self.names.index(lost)]
+            gaps = np.linalg.norm(plan.positions_m[:, None, :] - other[None, :, :], axis=2)
+            distance_m = float(gaps.min())
+            if distance_m < self.params.r_s_m:
+                self._avoiding.add((name, lost))
+                detail = f"plan {distance_m:.2f} m from lost {lost} (r_s {self.params.r_s_m:g} m)"
+                self.crew.record(time_s, name, "avoiding_lost", detail)
 
     def _braked(self, name: str, plan: Plan, outcome, state: UAVState, time_s: float) -> Plan:
         """The plan flown after a position solve: shifted previous plan on a failure, a hover

@@ -10,6 +10,7 @@ import numpy as np
 
 from lightcrew.controllers.formation import (
     FormationGeometry,
+    ViewClearance,
     desired_light_positions_along,
     role_angle_rad,
     role_illuminance_lux,
@@ -20,7 +21,8 @@ from lightcrew.controllers.reference import MissionReference
 
 class FormationTables:
     """Role angle χ, elevation and illuminance per segment and follower, and each segment's
-    OoI normal and light distance bounds, for ``roles`` flown along ``reference``."""
+    OoI normal and light distance bounds, for ``roles`` flown along ``reference``; with
+    ``view``, each place is moved out along its bearing until it clears the camera's view."""
 
     def __init__(
         self,
@@ -29,8 +31,10 @@ class FormationTables:
         geometry: FormationGeometry,
         intensity_cd: float,
         distance_offsets_m: np.ndarray,
+        view: ViewClearance | None = None,
     ) -> None:
         self.geometry = geometry
+        self.view = view
         self.intensity_cd = intensity_cd
         self.distance_offsets_m = distance_offsets_m
         self.rebuild(reference, roles)
@@ -54,11 +58,14 @@ class FormationTables:
                     self._elevation[i, j] = math.radians(self.geometry.back_elevation_deg)
                 self._lux[i, j] = role_illuminance_lux(role, s.target_lux, s.key_fill_ratio)
 
-    def desired_positions_all(self, leader_plan: Plan, ooi_targets_m: np.ndarray) -> np.ndarray:
+    def desired_positions_all(
+        self, leader_plan: Plan, ooi_targets_m: np.ndarray, now_s: float | None = None
+    ) -> np.ndarray:
         """p_j,d(k) of every follower along the leader's plan, whose transition points look at
-        ``ooi_targets_m`` (N, 3), vectorised, (F, N, 3) m."""
+        ``ooi_targets_m`` (N, 3), vectorised, (F, N, 3) m (``now_s``: the shot filmed then holds
+        over the horizon, :meth:`MissionReference.segment_indices`)."""
         count = len(self.roles)
-        segment = self.reference.segment_indices(leader_plan.times_s)
+        segment = self.reference.segment_indices(leader_plan.times_s, now_s)
         n = len(segment)
         offsets = np.repeat(self.distance_offsets_m, n)
         positions = desired_light_positions_along(
@@ -72,5 +79,6 @@ class FormationTables:
             np.tile(self._seg_max[segment], count) + offsets,
             self.intensity_cd,
             self.geometry.light_height_offset_m,
+            self.view,
         )
         return positions.reshape(count, n, 3)

@@ -37,7 +37,7 @@ from lightcrew.controllers.route_graph import RouteError, RouteGraph
 class GuidanceParams:
     """Guidance settings (module doc). Distances in m, angles in degrees, speeds in m/s."""
 
-    speed_m_s: float = 0.8
+    speed_m_s: float = 1.2
     """Speed along a route at which the reference moves ahead of the UAV."""
     place_clearances_m: tuple[float, ...] = (2.0, 1.5, 1.1)
     """A light's place keeps this much from every obstacle (body origin), m: the first level
@@ -65,7 +65,10 @@ class FormationGuide:
 
     ``graph``: the scene's route graph at the route clearance (the MPC's r_a, body origins);
     ``box_low_m``/``box_high_m``: where body origins may be (the interior inside its height
-    margins); ``step_s``: the MPC's Δt (one reference point per transition point).
+    margins); ``step_s``: the MPC's Δt (one reference point per transition point);
+    ``wide_graph``: optionally the same at a larger clearance (halfway to r_s), whose routes are
+    taken first: a route that hugs an obstacle at r_a runs where the MPC's barrier pushes back
+    from r_s down, and a light led along it can stall against the barrier.
     """
 
     def __init__(
@@ -75,8 +78,10 @@ class FormationGuide:
         box_high_m: np.ndarray,
         step_s: float,
         params: GuidanceParams | None = None,
+        wide_graph: RouteGraph | None = None,
     ) -> None:
         self.graph = graph
+        self.wide_graph = wide_graph
         self.low = np.asarray(box_low_m, dtype=float)
         self.high = np.asarray(box_high_m, dtype=float)
         self.step_s = float(step_s)
@@ -217,10 +222,14 @@ class FormationGuide:
             if free.size == 0:
                 return reference
             goal = reference[free[-1]]
-        try:
-            route = self.graph.route(position, goal, relax_ends=True)
-        except RouteError:
-            route = None
+        route = None
+        for graph in (self.wide_graph, self.graph):
+            if graph is None or route is not None:
+                continue
+            try:
+                route = graph.route(position, goal, relax_ends=True)
+            except RouteError:
+                route = None
         if route is None:
             return reference  # no way round: the MPC's own avoidance does what it can
         if not state.routed:

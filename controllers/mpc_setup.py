@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lightcrew.controllers.backends import CheckedSolver, SolveCounters, build_problems
-from lightcrew.controllers.formation import FormationGeometry
+from lightcrew.controllers.formation import FormationGeometry, ViewClearance
 from lightcrew.controllers.params import MPCParams
 from lightcrew.controllers.problems import FAR_AWAY_M
 from lightcrew.controllers.view_pyramid import half_angles_rad
@@ -105,6 +105,9 @@ class SolverSetup:
       problem reserves; unused slots are padded far away.
     - ``obstacle_slots``: how many of the nearest obstacles each position problem sees (every
       plan is still checked against all of them).
+    - ``kappa_of_nearest``: the followers' κ term as eq. (4) writes it, A of the distance to the
+      nearest teammate's plan; False (default): A summed over every teammate (docs/mpc.md,
+      "κ: sum or nearest", has the measured difference).
     """
 
     backend: str = "fast"
@@ -113,6 +116,7 @@ class SolverSetup:
     follower_tolerance: float = FOLLOWER_TOLERANCE
     team_slots: int | None = None
     obstacle_slots: int = 4
+    kappa_of_nearest: bool = False
 
 
 class ProblemSolver:
@@ -170,6 +174,25 @@ def height_bounds_m(params: MPCParams, formation: FormationSetup) -> tuple[float
     return (float(low + inset), float(high - inset))
 
 
+def view_half_angles_rad(
+    params: MPCParams, fov_horizontal_deg: float, aspect: float
+) -> tuple[float, float]:
+    """Half-angles of the pyramid the lights keep out of: the camera's FOV widened by
+    ``view_margin_deg`` on every side, (horizontal, vertical) rad."""
+    half_h, half_v = half_angles_rad(fov_horizontal_deg, aspect)
+    margin = math.radians(params.view_margin_deg)
+    return min(half_h + margin, 1.5), min(half_v + margin, 1.5)
+
+
+def view_clearance(
+    params: MPCParams, fov_horizontal_deg: float, aspect: float, hull_reach_m: float
+) -> ViewClearance:
+    """Where the MPC's view barrier stops acting on a light's body origin (d_s plus the hull
+    reach), for the formation's places (:class:`~lightcrew.controllers.formation.ViewClearance`)."""
+    half_h, half_v = view_half_angles_rad(params, fov_horizontal_deg, aspect)
+    return ViewClearance(half_h, half_v, params.d_s_m + hull_reach_m)
+
+
 def build_solvers(params: MPCParams, formation: FormationSetup, solver: SolverSetup) -> MPCSolvers:
     """Build the problems of the leader and of ``len(formation.follower_roles)`` followers once
     (on-disk cache of compiled code: ``controllers/codegen_cache.py``) and their solvers."""
@@ -189,14 +212,15 @@ def build_solvers(params: MPCParams, formation: FormationSetup, solver: SolverSe
     keys = [("leader_position", n, slots, solver.obstacle_slots), ("heading", n, 0, 0)]
     keys.append(("camera_heading", n, slots, 0))
     if followers:
-        keys.append(("follower_position", n, slots, solver.obstacle_slots))
+        kind = "follower_position_nearest" if solver.kappa_of_nearest else "follower_position"
+        keys.append((kind, n, slots, solver.obstacle_slots))
     built = build_problems(keys)
 
     def checked(key):
         problem, compiled = built[key]
         heading = key[0] in ("heading", "camera_heading")
         iterations = solver.heading_iterations if heading else solver.fast_iterations
-        tolerance = solver.follower_tolerance if key[0] == "follower_position" else None
+        tolerance = solver.follower_tolerance if key[0].startswith("follower_") else None
         # DAQP: 30-40 µs per position QP where qpOASES took 30-80 (docs/mpc.md).
         return CheckedSolver(
             problem, compiled, solver.backend, counters, iterations, "daqp", tolerance
@@ -204,7 +228,7 @@ def build_solvers(params: MPCParams, formation: FormationSetup, solver: SolverSe
 
     p = params
     position_bounds = (
-        np.concatenate([np.full(n, p.v_min_m_s), np.full(n, -p.w_max_m_s),
+        np.concatenate([np.full(n, p.v_back_m_s), np.full(n, -p.w_max_m_s),
                         np.full(n, -p.curvature_max_1_m)]),
         np.concatenate([np.full(n, p.v_max_m_s), np.full(n, p.w_max_m_s),
                         np.full(n, p.curvature_max_1_m)]),
@@ -222,9 +246,7 @@ def build_solvers(params: MPCParams, formation: FormationSetup, solver: SolverSe
     leader_weights = {k: getattr(p, k) for k in LEADER_WEIGHTS}
     leader = ProblemSolver(checked(keys[0]), {**leader_weights, **radii}, position_bounds)
     heading_checked = checked(keys[1])
-    half_h, half_v = half_angles_rad(formation.fov_horizontal_deg, formation.aspect)
-    margin = math.radians(p.view_margin_deg)
-    half_h, half_v = min(half_h + margin, 1.5), min(half_v + margin, 1.5)
+    half_h, half_v = view_half_angles_rad(p, formation.fov_horizontal_deg, formation.aspect)
     camera_constants = {
         "track": p.zeta,
         "smooth": p.eta,

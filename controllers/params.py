@@ -60,7 +60,7 @@ class MPCParams:
     # box's z range (floor / vault), a hard bound on z(k).
     height_margin_m: float = 0.3
     # Input bounds [G] (indoor limits, below the flight controller's).
-    v_min_m_s: float = -0.3  # forward speed; < 0: a UAV may back out of a dead end (docs/mpc.md)
+    v_min_m_s: float = -1.5  # forward speed; -v_max: a multirotor backs up as fast (docs/mpc.md)
     v_max_m_s: float = 1.5
     w_max_m_s: float = 1.0  # |ascent speed|
     curvature_max_1_m: float = 1.5  # |K|
@@ -96,6 +96,12 @@ class MPCParams:
             problems.append("v_min_m_s must be smaller than v_max_m_s")
         if problems:
             raise ValueError("; ".join(problems))
+
+    @property
+    def v_back_m_s(self) -> float:
+        """The lowest forward speed planned, m/s: ``v_min_m_s``, but never below
+        ``-v_max_m_s`` (a crew slowed down backs up no faster than it flies forwards)."""
+        return max(self.v_min_m_s, -self.v_max_m_s)
 
     @property
     def control_period_s(self) -> float:

@@ -180,8 +180,14 @@ def _position_core(layout: ParameterLayout, n: int, n_others: int, slots: int):
 
 
 def _team_and_obstacles(
-    layout, positions, others, n, n_others, slots, team_weight, obstacle_weight, r_s, r_a
-):
+    layout, positions, others, n, n_others, slots, team_weight, obstacle_weight, r_s, r_a,
+    team_of_nearest=False,
+):  # fmt: skip
+    """Team and obstacle terms and rows. The team term is A summed over every teammate's plan
+    (``team_of_nearest`` False, the default: the leader's γ term as the paper writes it, and the
+    followers' κ term as built here), or A of the distance to the nearest teammate's plan
+    (True: the followers' κ term as eq. (4) writes it). The hard rows ``d − r_a ≥ 0`` are per
+    teammate either way (eq. (4)'s ``r_a − min dist ≤ 0`` is the same set)."""
     team_res, team_g, obstacle_res, obstacle_g = [], [], [], []
     team_w, obstacle_w = [], []
     nearest_team: list[list[ca.SX]] = [[] for _ in range(n)]
@@ -190,10 +196,16 @@ def _team_and_obstacles(
         plan = others[3 * n * j : 3 * n * (j + 1)]
         for k in range(n):
             d = _min_distance_to_plan(positions[k], plan, n)
-            team_res.append(ca.sqrt(team_weight / n) * avoidance_residual_sx(d, r_s, r_a))
-            team_w.append(avoidance_curvature_weight_sx(d, r_s, r_a))
+            if not team_of_nearest:
+                team_res.append(ca.sqrt(team_weight / n) * avoidance_residual_sx(d, r_s, r_a))
+                team_w.append(avoidance_curvature_weight_sx(d, r_s, r_a))
             team_g.append(d - r_a)
             nearest_team[k].append(d)
+    if team_of_nearest and n_others:
+        for k in range(n):
+            d = ca.mmin(ca.vertcat(*nearest_team[k]))
+            team_res.append(ca.sqrt(team_weight / n) * avoidance_residual_sx(d, r_s, r_a))
+            team_w.append(avoidance_curvature_weight_sx(d, r_s, r_a))
     for k in range(n):
         if slots == 0:
             continue
@@ -317,9 +329,13 @@ def leader_position_problem(
 
 
 def follower_position_problem(
-    horizon_steps: int, n_others: int, obstacle_slots: int
+    horizon_steps: int, n_others: int, obstacle_slots: int, kappa_of_nearest: bool = False
 ) -> ProblemDefinition:
-    """J_j,1 (§4.3): formation tracking, smooth inputs, team, obstacles, out of the camera view."""
+    """J_j,1 (§4.3): formation tracking, smooth inputs, team, obstacles, out of the camera view.
+
+    ``kappa_of_nearest``: the κ term as eq. (4) writes it, A of the distance to the nearest
+    teammate's plan at each point; False (default): A summed over every teammate (docs/mpc.md,
+    "κ: sum or nearest", has the measured difference)."""
     n = horizon_steps
     layout = ParameterLayout()
     x, state, rolled, u_prev, others, positions, (v, w, curvature) = _position_core(
@@ -337,7 +353,7 @@ def follower_position_problem(
     p_stack = state
     team_res, team_g, obstacle_res, obstacle_g, hessian_weights, near = _team_and_obstacles(
         layout, positions, others, n, n_others, obstacle_slots,
-        weights["kappa"], weights["lam"], weights["r_s"], weights["r_a"],
+        weights["kappa"], weights["lam"], weights["r_s"], weights["r_a"], kappa_of_nearest,
     )  # fmt: skip
     view_s = ca.vertcat(
         *(
@@ -387,7 +403,8 @@ def follower_position_problem(
     )
     view_rows = (view_s, weights["d_a"] * ca.SX.ones(n), ca.inf * ca.SX.ones(n))
     return ProblemDefinition(
-        f"follower_position_n{n}_o{n_others}_s{obstacle_slots}", "follower_position", n, n_others,
+        f"follower_position_n{n}_o{n_others}_s{obstacle_slots}{'_nearest' * kappa_of_nearest}",
+        "follower_position", n, n_others,
         x, layout.vector(), layout, residuals, g, names, state, rolled, hessian_weights,
         _stack_rows(near, view_rows, motion),
     )  # fmt: skip

@@ -70,14 +70,20 @@ class MissionReference:
             axis=-1,
         )
 
-    def segment_indices(self, times_s: np.ndarray) -> np.ndarray:
-        """Index of the segment active at each time, (M,) int."""
-        # Counting the later starts passed gives the index, clipped to [0, S − 1] for free.
-        return np.searchsorted(self._later_starts, np.asarray(times_s, dtype=float), side="right")
+    def segment_indices(self, times_s: np.ndarray, now_s: float | None = None) -> np.ndarray:
+        """Index of the segment active at each time, (M,) int.
 
-    def ooi_targets(self, times_s: np.ndarray) -> np.ndarray:
-        """OoI target point filmed at each time, (M, 3), m."""
-        return self._targets[self.segment_indices(times_s)]
+        ``now_s`` given: no later than the segment active at ``now_s`` (the shot holds until its
+        cut: a plan point past the segment's end still frames the segment filmed now)."""
+        # Counting the later starts passed gives the index, clipped to [0, S − 1] for free.
+        index = np.searchsorted(self._later_starts, np.asarray(times_s, dtype=float), side="right")
+        if now_s is None:
+            return index
+        return np.minimum(index, np.searchsorted(self._later_starts, now_s, side="right"))
+
+    def ooi_targets(self, times_s: np.ndarray, now_s: float | None = None) -> np.ndarray:
+        """OoI target filmed at each time, (M, 3), m (``now_s``: as :meth:`segment_indices`)."""
+        return self._targets[self.segment_indices(times_s, now_s)]
 
     @property
     def end_time_s(self) -> float:

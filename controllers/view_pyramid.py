@@ -39,6 +39,24 @@ def _frame(yaw, pitch, cos, sin, stack):
     return forward, left, up
 
 
+def side_normals(
+    yaw_rad: np.ndarray, pitch_rad: np.ndarray, half_h_rad: float, half_v_rad: float
+) -> np.ndarray:
+    """Outward unit normals of the pyramid's four side planes, (..., 4, 3), world."""
+    yaw = np.asarray(yaw_rad, dtype=float)
+    pitch = np.asarray(pitch_rad, dtype=float)
+    forward, left, up = _frame(
+        yaw, pitch, np.cos, np.sin, lambda c: np.stack(np.broadcast_arrays(*c), -1)
+    )
+    sh, ch = math.sin(half_h_rad), math.cos(half_h_rad)
+    sv, cv = math.sin(half_v_rad), math.cos(half_v_rad)
+    return np.stack(
+        [-sh * forward + ch * left, -sh * forward - ch * left,
+         -sv * forward + cv * up, -sv * forward - cv * up],
+        axis=-2,
+    )  # fmt: skip
+
+
 def signed_distance(
     points_m: np.ndarray,
     apex_m: np.ndarray,

@@ -50,7 +50,7 @@ def rest_seeds(params: MPCParams, state: UAVState, goal_m: np.ndarray) -> list[n
     n = p.horizon_steps
     delta = goal_m - state.position_m
     bearing_error = math.remainder(math.atan2(delta[1], delta[0]) - state.heading_rad, math.tau)
-    speed = min(max(REST_SEED_SPEED_M_S, p.v_min_m_s), p.v_max_m_s)
+    speed = min(max(REST_SEED_SPEED_M_S, p.v_back_m_s), p.v_max_m_s)
     turns = [bearing_error]
     if abs(bearing_error) > math.pi / 2:
         turns.append(bearing_error - math.copysign(math.tau, bearing_error))
@@ -193,7 +193,7 @@ def measured_input(params: MPCParams, state: UAVState, planned: np.ndarray) -> n
     forward = vx * math.cos(state.heading_rad) + vy * math.sin(state.heading_rad)
     return np.array(
         [
-            min(max(forward, p.v_min_m_s), p.v_max_m_s),
+            min(max(forward, p.v_back_m_s), p.v_max_m_s),
             min(max(vz, -p.w_max_m_s), p.w_max_m_s),
             float(planned[2]),
         ]

@@ -184,6 +184,8 @@ class FlightMetrics:
             frames_in = np.array([px > 0 for _, _, px in self.frame_follower_px], dtype=bool)
             video_time = intrusion_time_s(frames_in, self.video_frame_period_s)
         fc_error = np.array([x.fc_error_m for x in s]) if s else np.zeros((0, len(self.uav_names)))
+        # A UAV held or lost has no setpoint (NaN): what is not flying is left out.
+        fc_error = fc_error[np.isfinite(fc_error)]
         return FlightSummary(
             collisions=len(self.contacts),
             collision_events=tuple(

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-DEFAULT_SETTLE_S = 10.0
-"""Settle time skipped after a segment starts, s (capped at half the segment)."""
+from lightcrew.mission.types import DEFAULT_SETTLE_S  # skipped after a segment starts, s
+
 DEFAULT_ANGLE_TOLERANCE_DEG = 15.0
 DEFAULT_MIN_LIT_FRACTION = 0.8
 DEFAULT_MIN_LUX_SHARE = 0.5

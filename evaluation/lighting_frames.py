@@ -28,11 +28,9 @@ from lightcrew.evaluation.light_renders import CameraPose, DronePose
 from lightcrew.evaluation.photometric_model import Spotlight
 from lightcrew.evaluation.preflight_geometry import planned_frame
 from lightcrew.mission.loader import Mission
-from lightcrew.mission.types import Segment
+from lightcrew.mission.types import DEFAULT_SETTLE_S, Segment
 from lightcrew.photometry import DEFAULT_FULL_SCALE_LUX, candela_from_diffuse
 from lightcrew.sim.scene import SceneInfo
-
-DEFAULT_SETTLE_S = 10.0
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,8 +3,10 @@
 - ``plots/trajectories.png`` (Fig. 2): top view of every member's flown path, the desired
   (expert) path, camera-heading arrows along the leader's path and the obstacles' outlines;
   below it the leader's height over time against the desired height.
-- ``plots/cost.png`` (Fig. 3): the trajectory-tracking cost of each UAV's position solve over
-  time (leader: the path term; followers: the formation term).
+- ``plots/cost.png`` (Fig. 3): the whole cost J of each UAV's position problem (J_L,1 for the
+  leader, J_j,1 for each follower) at every solve, its terms stacked beneath it, with the
+  segment switches and the faults and reactions marked. The terms are the ones the solver
+  minimised, evaluated at the kept solution (``cost_<term>`` in the trajectory tables).
 
 Inputs are plain arrays (world ENU, metres, seconds), so the functions test without a run.
 """
@@ -12,6 +14,7 @@ Inputs are plain arrays (world ENU, metres, seconds), so the functions test with
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -19,6 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 
 COLOURS = {
     "leader": "#d62828",
@@ -28,6 +32,8 @@ COLOURS = {
     "side": "#f15bb5",
 }
 DPI = 110
+CLIP_FACTOR = 4.0
+"""cost.png cuts a panel's axis at this many times its J's 95th percentile."""
 ARROW_EVERY_S = 5.0
 ARROW_LENGTH_M = 0.8
 
@@ -89,30 +95,118 @@ def plot_trajectories(
     return path
 
 
+TERM_GROUPS = {
+    "path": "path / formation (α, ϑ)",
+    "formation": "path / formation (α, ϑ)",
+    "smooth_curvature": "smooth inputs (β, ι)",
+    "smooth_speed": "smooth inputs (β, ι)",
+    "smooth_ascent": "smooth inputs (β, ι)",
+    "team": "team avoidance (γ, κ)",
+    "obstacles": "obstacles (δ, λ)",
+    "ooi_side": "OoI side (ε)",
+    "view": "out of the view (μ)",
+    "view_ahead": "out of the intended view (μ)",
+}
+"""Cost terms of the position problems (``cost_<term>`` columns) → the part of Fig. 3 they are
+drawn in (the paper's terms; the three smoothness terms are one)."""
+TERM_COLOURS = {
+    "path / formation (α, ϑ)": "#4c72b0",
+    "smooth inputs (β, ι)": "#8c8c8c",
+    "team avoidance (γ, κ)": "#c44e52",
+    "obstacles (δ, λ)": "#dd8452",
+    "OoI side (ε)": "#55a868",
+    "out of the view (μ)": "#8172b3",
+    "out of the intended view (μ)": "#b8a9e0",
+}
+
+
+@dataclass(frozen=True)
+class CostSeries:
+    """One UAV's position-problem cost at each of its solves: ``times_s`` (T,) the solve times,
+    s; ``terms``: part name (:data:`TERM_GROUPS`) → (T,) cost, summing to the whole J."""
+
+    times_s: np.ndarray
+    terms: Mapping[str, np.ndarray]
+
+    @property
+    def total(self) -> np.ndarray:
+        """The whole J at each solve, (T,)."""
+        return np.sum(list(self.terms.values()), axis=0) if self.terms else np.zeros(0)
+
+
+def cost_series(table: pd.DataFrame) -> CostSeries:
+    """The :class:`CostSeries` of one UAV from its trajectory table: one point per plan (the
+    first row that shows it, by ``plan_t0_s``), its ``cost_<term>`` columns grouped into the
+    paper's terms. Rows before the first solve (no costs) are left out."""
+    columns = [c for c in table.columns if c.startswith("cost_") and c != "cost_total"]
+    if "plan_t0_s" not in table.columns or not columns:
+        return CostSeries(np.zeros(0), {})
+    rows = table.dropna(subset=columns, how="all").drop_duplicates("plan_t0_s")
+    terms: dict[str, np.ndarray] = {}
+    for column in columns:
+        term = column.removeprefix("cost_")
+        values = rows[column].fillna(0.0).to_numpy(dtype=float)
+        group = TERM_GROUPS.get(term, term)
+        terms[group] = terms[group] + values if group in terms else values
+    return CostSeries(rows["plan_t0_s"].to_numpy(dtype=float), terms)
+
+
 def plot_costs(
     path: Path,
-    tracking_cost: Mapping[str, Sequence[tuple[float, float]]],
+    costs: Mapping[str, CostSeries],
     title: str = "",
     events: Sequence[tuple[float, str]] = (),
+    switches: Sequence[tuple[float, str]] = (),
 ) -> Path:
-    """Write the Fig. 3-like figure: name → [(time s, tracking cost)] of its position solves;
-    ``events`` (time s, label), faults and reactions, are marked as labelled vertical lines."""
-    fig, axis = plt.subplots(figsize=(9, 4), constrained_layout=True)
-    for name, series in tracking_cost.items():
-        if not series:
-            continue
-        t, cost = np.array(series, dtype=float).T
-        axis.plot(t, cost, color=COLOURS.get(name), lw=1.2, label=name)
-    axis.set_yscale("symlog", linthresh=1e-3)
-    for time_s, label in events:
-        axis.axvline(time_s, color="0.4", lw=0.8, ls="--")
-        axis.text(time_s, 1.0, label, transform=axis.get_xaxis_transform(), rotation=90,
-                  va="top", ha="right", fontsize=6, color="0.3")  # fmt: skip
-    axis.set_xlabel("time, s")
-    axis.set_ylabel("tracking cost")
-    axis.set_title(title or "trajectory-tracking cost of each UAV")
-    axis.grid(alpha=0.3)
-    axis.legend(loc="best", fontsize=8)
+    """Write the Fig. 3-like figure: one panel per UAV (name → its :class:`CostSeries`), the
+    terms of its position problem stacked (the top edge is the whole J, drawn black).
+    ``switches`` (time s, label): segment switches, solid lines; ``events`` (time s, label):
+    faults and reactions, dashed lines. The axis is linear; where a barrier spike would flatten
+    the rest (J above :data:`CLIP_FACTOR` × its 95th percentile) it is cut off there and the
+    panel says so."""
+    shown = {name: series for name, series in costs.items() if len(series.times_s)}
+    panels = max(1, len(shown))
+    fig, axes = plt.subplots(
+        panels, 1, figsize=(10, 2.4 * panels + 0.8), sharex=True, constrained_layout=True,
+        squeeze=False,
+    )  # fmt: skip
+    drawn: dict[str, object] = {}
+    for axis, (name, series) in zip(axes[:, 0], shown.items(), strict=False):
+        order = list(TERM_COLOURS)
+        parts = sorted(series.terms, key=lambda t: order.index(t) if t in order else len(order))
+        areas = axis.stackplot(
+            series.times_s,
+            [np.clip(series.terms[t], 0.0, None) for t in parts],
+            labels=parts,
+            colors=[TERM_COLOURS.get(t, "0.7") for t in parts],
+            alpha=0.85,
+            step="post",
+        )
+        drawn.update(zip(parts, areas, strict=True))
+        (line,) = axis.step(series.times_s, series.total, where="post", color="k", lw=0.9)
+        drawn["whole J"] = line
+        total = series.total[np.isfinite(series.total)]
+        top = float(total.max()) if len(total) else 1.0
+        typical = float(np.percentile(total, 95)) if len(total) else 1.0
+        if typical > 0 and top > CLIP_FACTOR * typical:
+            top = CLIP_FACTOR * typical
+            axis.text(0.99, 0.97, f"cut at {top:.3g} (max {float(total.max()):.3g})",
+                      transform=axis.transAxes, ha="right", va="top", fontsize=6)  # fmt: skip
+        axis.set_ylim(0.0, 1.08 * top if top > 0 else 1.0)
+        axis.set_ylabel(f"{name}: J")
+        axis.grid(alpha=0.3)
+        for time_s, label in switches:
+            axis.axvline(time_s, color="k", lw=1.0)
+            axis.text(time_s, 0.98, label, transform=axis.get_xaxis_transform(), rotation=90,
+                      va="top", ha="left", fontsize=6)  # fmt: skip
+        for time_s, label in events:
+            axis.axvline(time_s, color="0.4", lw=0.8, ls="--")
+            axis.text(time_s, 0.98, label, transform=axis.get_xaxis_transform(), rotation=90,
+                      va="top", ha="right", fontsize=6, color="0.3")  # fmt: skip
+    if drawn:
+        fig.legend(list(drawn.values()), list(drawn), loc="outside right upper", fontsize=7)
+    axes[-1, 0].set_xlabel("time, s")
+    axes[0, 0].set_title(title or "cost of each UAV's position problem")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)

@@ -287,6 +287,41 @@ def score_detections(
 ) -> ReliefScore:
     """Precision and recall of detected centres (N, 3) against true centres (M, 3): each true
     defect matches at most one detection within ``match_radius_m`` (greedy, nearest first)."""
+    detected, truth, matched_truth = _match(detected_m, truth_m, match_radius_m)
+    true_positives = len(matched_truth)
+    precision = true_positives / len(detected) if len(detected) else float("nan")
+    recall = true_positives / len(truth) if len(truth) else float("nan")
+    return ReliefScore(precision, recall, len(detected), len(truth), true_positives)
+
+
+def score_by_class(
+    detected_m: np.ndarray,
+    truth_m: np.ndarray,
+    classes: tuple[str, ...],
+    match_radius_m: float,
+) -> dict[str, ReliefScore]:
+    """Scores per defect class (e.g. ``protrude``, ``tilt_x``, ``tilt_z``) of one matching of
+    all detections against all defects (:func:`score_detections`): each class's recall counts
+    its defects found; its precision is the overall precision (a detection names a place, not a
+    class). ``"all"`` holds the overall score."""
+    detected, truth, matched = _match(detected_m, truth_m, match_radius_m)
+    if len(classes) != len(truth):
+        raise ValueError(f"{len(classes)} classes for {len(truth)} defects")
+    overall = score_detections(detected, truth, match_radius_m)
+    scores = {"all": overall}
+    for name in sorted(set(classes)):
+        members = [j for j, c in enumerate(classes) if c == name]
+        found = sum(1 for j in members if j in matched)
+        scores[name] = ReliefScore(
+            overall.precision, found / len(members), len(detected), len(members), found
+        )
+    return scores
+
+
+def _match(
+    detected_m: np.ndarray, truth_m: np.ndarray, match_radius_m: float
+) -> tuple[np.ndarray, np.ndarray, set[int]]:
+    """One-to-one greedy matching, nearest first: (detections, truth, matched truth indices)."""
     detected = np.asarray(detected_m, dtype=float).reshape(-1, 3)
     truth = np.asarray(truth_m, dtype=float).reshape(-1, 3)
     matched_truth: set[int] = set()
@@ -301,7 +336,4 @@ def score_detections(
                 continue
             matched_truth.add(int(j))
             used_detections.add(int(i))
-    true_positives = len(matched_truth)
-    precision = true_positives / len(detected) if len(detected) else float("nan")
-    recall = true_positives / len(truth) if len(truth) else float("nan")
-    return ReliefScore(precision, recall, len(detected), len(truth), true_positives)
+    return detected, truth, matched_truth

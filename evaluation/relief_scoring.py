@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from lightcrew.evaluation import relief
+from lightcrew.evaluation import relief, relief_truth
 from lightcrew.evaluation.frame_measures import SIDE_ROLES
 from lightcrew.evaluation.light_renders import CameraPose, ScoringScene
 from lightcrew.evaluation.lighting_frames import FrameState
@@ -150,3 +150,16 @@ def _merge_close(points: np.ndarray, radius: float) -> np.ndarray:
         if all(np.linalg.norm(p - q) > radius for q in kept):
             kept.append(p)
     return np.array(kept).reshape(-1, 3)
+
+
+def score_relief_by_class(
+    sc: ScoringScene,
+    frames: list[relief.RakeFrame],
+    truth: relief_truth.ReliefTruth,
+) -> dict[str, relief.ReliefScore]:
+    """Tile detections fused over ``frames`` (several rake azimuths: a tile flagged in any
+    frame is flagged) scored per defect class (:func:`relief.score_by_class`)."""
+    findings = relief.detect_tiles(frames, fringe_px=max(3, round(6 * sc.width / 1280)))
+    detected = sc.data.geom_xpos[findings.flagged_geom_ids]
+    classes = truth.classes or ("defect",) * len(truth.centres_m)
+    return relief.score_by_class(detected, truth.centres_m, classes, truth.match_radius_m)

@@ -20,12 +20,21 @@ GROUND_TRUTH_FILE = "ground_truth.json"
 @dataclass(frozen=True, eq=False)
 class ReliefTruth:
     """True defect centres (M, 3) of one OoI, world, m; a detection within ``match_radius_m``
-    of one is a hit. ``kind`` is ``"tiles"`` or ``"smooth"``."""
+    of one is a hit. ``kind`` is ``"tiles"`` or ``"smooth"``. ``classes`` (M,) names each
+    defect's class for scores per kind and axis: ``"protrude"``, ``"tilt_x"``, ``"tilt_z"``
+    (the tilt axis), ``"bulge"``."""
 
     body: str
     kind: str
     centres_m: np.ndarray
     match_radius_m: float
+    classes: tuple[str, ...] = ()
+
+
+def defect_class(defect: dict) -> str:
+    """The class of one ground-truth defect entry: its kind, and for a tilt its axis."""
+    kind = str(defect.get("kind", "defect"))
+    return f"{kind}_{defect['tilt_axis']}" if kind == "tilt" and "tilt_axis" in defect else kind
 
 
 def load_relief_truth(scene_path: Path | str, ooi_body: str) -> ReliefTruth | None:
@@ -38,10 +47,13 @@ def load_relief_truth(scene_path: Path | str, ooi_body: str) -> ReliefTruth | No
         if not isinstance(section, dict) or section.get("body") != ooi_body:
             continue
         if "defects" in section:
-            centres = np.array([d["centre_m"] for d in section["defects"]], dtype=float)
-            return ReliefTruth(ooi_body, "tiles", centres, 0.5 * float(section["tile_pitch_m"]))
+            defects = section["defects"]
+            centres = np.array([d["centre_m"] for d in defects], dtype=float).reshape(-1, 3)
+            classes = tuple(defect_class(d) for d in defects)
+            pitch = float(section["tile_pitch_m"])
+            return ReliefTruth(ooi_body, "tiles", centres, 0.5 * pitch, classes)
         if "bulge" in section:
             bulge = section["bulge"]
             centre = np.array([bulge["centre_m"]], dtype=float)
-            return ReliefTruth(ooi_body, "smooth", centre, float(bulge["radius_m"]))
+            return ReliefTruth(ooi_body, "smooth", centre, float(bulge["radius_m"]), ("bulge",))
     return None

@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "info",
     "validate",
     "preview",
+    "plan",
     "run",
     "check",
     "batch",

@@ -17,8 +17,11 @@ import numpy as np
 DEFAULT_FULL_SCALE_LUX = 300.0
 """Illuminance that renders a white surface at pixel value 255 (the camera's exposure), lux."""
 
-DEFAULT_INTENSITY_CD = 2500.0
-"""On-axis luminous intensity of a light UAV's spotlight, candela (a ~3000 lm LED panel)."""
+DEFAULT_INTENSITY_CD = 5000.0
+"""On-axis luminous intensity of a light UAV's spotlight, candela: a ~3000 lm LED spot (with the
+modelled cos⁹ beam the flux is I·2π/(n + 1) = 3140 lm). It was 2500 cd; at 2500 cd a key light
+placed clear of the camera's view (about as far from the object as the camera, or farther) gives
+half the 150 lux a conservator asks for, so most shots were dim (docs/mpc.md)."""
 
 DEFAULT_CUTOFF_DEG = 45.0
 """Spot half-angle beyond which MuJoCo draws no light, degrees."""

@@ -248,7 +248,9 @@ def test_interrupted_batch_resumes_without_recomputing(tmp_path):
         run_batch(spec, out, workers=1, progress=False, on_outcome=interrupt_after_two)
     done = sorted(p.parent.name for p in (out / "runs").glob("*/metrics.json"))
     assert done == sorted(seen)
-    assert len(pd.read_parquet(out / "results.parquet")) == 2
+    status = pd.read_parquet(out / "results.parquet").set_index("run_id")["status"]
+    assert sorted(status[status == FINISHED].index) == done  # the others: marked interrupted
+    assert set(status.drop(done)) == {"interrupted"} and len(status) == 4
     stamps = {r: (out / "runs" / r / "metrics.json").stat().st_mtime_ns for r in done}
 
     flown = []

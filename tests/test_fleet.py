@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lightcrew.photometry import diffuse_from_candela
+from lightcrew.photometry import DEFAULT_INTENSITY_CD, diffuse_from_candela
 from lightcrew.sim.fc_params import FlightControllerParams
 from lightcrew.sim.fleet import ACTUATOR_NAMES, Fleet, UavSpec, empty_scene
 from lightcrew.sim.flight_controller import Mode
@@ -88,7 +88,9 @@ def test_start_pose_lights_and_physics_settings(fleet: Fleet) -> None:
         assert yaw == pytest.approx(u.spec.yaw_rad)
     key, fill = fleet.uav("key"), fleet.uav("fill")
     assert model.light_diffuse[key.light_id] == pytest.approx([diffuse_from_candela(1200.0)] * 3)
-    assert model.light_diffuse[fill.light_id] == pytest.approx([diffuse_from_candela(2500.0)] * 3)
+    assert model.light_diffuse[fill.light_id] == pytest.approx(
+        [diffuse_from_candela(DEFAULT_INTENSITY_CD)] * 3
+    )
     assert model.opt.timestep == pytest.approx(0.002)
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     assert model.nkey == 0, "the airframe's and the scene's keyframes do not fit the fleet"
@@ -106,8 +108,9 @@ def test_the_fleet_writes_optics_lights_thrust_and_forces() -> None:
     assert model.cam_fovy[fleet.uav("leader").camera_id] == pytest.approx(50.0)
     # Intensities in candela; the specular scales with the share of each light's maximum.
     specular = model.light_specular[fill.light_id].copy()
-    fleet.lights.set_intensity_cd([fill.light_id, key.light_id], np.array([1250.0, 600.0]))
-    assert fleet.lights.intensity_cd(fill.light_id) == pytest.approx(1250.0)
+    half = 0.5 * DEFAULT_INTENSITY_CD  # the fill's maximum is the default
+    fleet.lights.set_intensity_cd([fill.light_id, key.light_id], np.array([half, 600.0]))
+    assert fleet.lights.intensity_cd(fill.light_id) == pytest.approx(half)
     assert fleet.lights.intensity_cd(key.light_id) == pytest.approx(600.0)
     assert model.light_specular[fill.light_id] == pytest.approx(specular * 0.5)
     gain = model.actuator_gainprm[key.actuator_adr + 1, 0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -114,6 +115,22 @@ def test_summary_counts_intrusions_and_per_segment_lighting():
     assert summary.fov_intrusion_video_s == pytest.approx(1.0)
     assert summary.fov_intrusion_s == pytest.approx(1.0)  # the larger of the two
     assert summary.lighting[0].followers_in_frame_px == 30
+
+
+def test_tracking_error_leaves_out_a_uav_with_no_setpoint():
+    """A light held by a fault has no setpoint (NaN): the figures are over the others."""
+    metrics = FlightMetrics(
+        uav_names=("leader", "key"),
+        follower_roles=("key",),
+        sample_period_s=0.1,
+        segments=(SegmentInfo("statue", "three_point", 0.0, 1.0, {"key": math.radians(-45.0)}),),
+    )
+    metrics.add(_sample(0.0, {"key": 1.0}))
+    held = _sample(0.1, {"key": 1.0})
+    metrics.add(dataclasses.replace(held, fc_error_m=np.array([0.3, math.nan])))
+    tracking = metrics.summary().fc_tracking_error_m
+    assert tracking.max == pytest.approx(0.3)
+    assert tracking.rmse == pytest.approx(math.sqrt((0.01 + 0.04 + 0.09) / 3), abs=1e-6)
 
 
 @pytest.fixture(scope="module")

@@ -70,3 +70,32 @@ def test_a_clear_way_leaves_the_reference_untouched() -> None:
     reference = guide.follower_reference("fill", position, desired, np.array([1, 4.5, 2.0]), 0.0)
     assert reference is desired or np.array_equal(reference, desired)
     assert guide.events == []
+
+
+def test_routes_keep_the_wider_clearance_where_the_room_allows() -> None:
+    world = ObstacleMap.from_obstacles([PIER])
+    field = rg.DistanceField(world, LOW, HIGH)
+    narrow, wide = rg.RouteGraph(field, 0.8), rg.RouteGraph(field, 1.4)
+    params = GuidanceParams(place_clearances_m=(1.0,))
+    plain = FormationGuide(narrow, LOW, HIGH, 0.5, params)
+    widened = FormationGuide(narrow, LOW, HIGH, 0.5, params, wide_graph=wide)
+    position, place = np.array([-3.0, 0.1, 2.0]), np.array([3.0, -0.1, 2.0])
+    desired = np.repeat(place[None], 8, axis=0)
+    target = np.array([4.5, -0.1, 2.0])
+    hugging = plain.follower_reference("key", position, desired, target, 0.0)
+    roomy = widened.follower_reference("key", position, desired, target, 0.0)
+    assert _clearance_along(world, np.vstack([position, hugging])) < 1.4 - 0.1
+    assert _clearance_along(world, np.vstack([position, roomy])) >= 1.4 - 1e-6
+    # Where the wide graph has no way round (in a box 5 m wide, 2.6 m clear of the pier is
+    # outside it), the narrow graph's route is taken.
+    low, high = np.array([-5.0, -2.5, 0.5]), np.array([5.0, 2.5, 3.5])
+    tight = rg.DistanceField(world, low, high)
+    narrow_only = FormationGuide(rg.RouteGraph(tight, 0.8), low, high, 0.5, params)
+    blocked = FormationGuide(
+        rg.RouteGraph(tight, 0.8), low, high, 0.5, params, wide_graph=rg.RouteGraph(tight, 2.6)
+    )
+    fallback = blocked.follower_reference("key", position, desired, target, 0.0)
+    assert not np.allclose(fallback, desired)
+    np.testing.assert_allclose(
+        fallback, narrow_only.follower_reference("key", position, desired, target, 0.0)
+    )

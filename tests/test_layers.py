@@ -1,7 +1,7 @@
 """The house's layering (DEVELOPERS.md): nothing imports upward, and no module imports itself
 back through others.
 
-Layers, top to bottom: commands → batch → run → evaluation → mission → controllers → sim →
+Layers, top to bottom: commands → batch → run → plan → evaluation → mission → controllers → sim →
 the base modules (errors, photometry, paths, native, cli's helpers). The import graph is read
 with ``ast`` from the source folders that pyproject.toml maps to packages (sim/, controllers/,
 evaluation/ live outside lightcrew/, which import-graph libraries such as grimp do not follow).
@@ -22,6 +22,7 @@ LAYERS = (
     "lightcrew.commands",
     "lightcrew.batch",
     "lightcrew.run",
+    "lightcrew.plan",
     "lightcrew.evaluation",
     "lightcrew.mission",
     "lightcrew.controllers",

@@ -85,9 +85,9 @@ def _tiny(tmp_path: Path, dimming: bool = True):
     path = tmp_path / "mission.toml"
     path.write_text(text)
     mission, scene, _ = load_mission_and_scene(path)
-    if not dimming:
-        formation = dataclasses.replace(mission.formation, dimming=False)
-        mission = dataclasses.replace(mission, formation=formation)
+    # Lights of MAX_CD at most (the tiny mission leaves intensity_cd at its default).
+    formation = dataclasses.replace(mission.formation, intensity_cd=MAX_CD, dimming=dimming)
+    mission = dataclasses.replace(mission, formation=formation)
     spec = mujoco.MjSpec.from_file(str(scene.path))
     target = scene.ooi("statue").target_m  # normal +x
     # Key 2 m in front on the normal; fill 2 m away at 60° incidence, both aimed at the target.

@@ -470,7 +470,10 @@ def test_validator_warns_when_clipped_lights_miss_the_requested_lux(tmp_path: Pa
     )
     dimmer = [w for w in _lux_warnings(far) if w.startswith("segment[0]")]
     assert len(dimmer) == 2 and all(
-        "3 of 3 filming waypoints" in w and w.endswith("dimmer") for w in dimmer
+        "of 3 filming waypoints" in w
+        and "it will be dimmer" in w
+        and "Fix: raise formation.intensity_cd to about" in w
+        for w in dimmer
     )
 
 
@@ -496,3 +499,22 @@ def test_docs_show_every_field() -> None:
     assert set(parsed["mpc"]) == mpc_fields
     # The documented defaults are the real ones.
     assert MPCParams(**parsed["limits"], **parsed["mpc"]) == MPCParams()
+
+
+def test_validator_warns_when_a_window_opens_before_the_lights_can_be_there(tmp_path: Path) -> None:
+    """The tiny mission's lights cross ~6 m between its two OoIs: the default 10 s settle is
+    enough, a 0.5 s one is not (the warning names the light, the time and the fix)."""
+    settled = load_mission(write_mission(tmp_path, TINY_MISSION))
+    assert not [w for w in settled.warnings if "filming window opens" in w]
+    hurried = load_mission(
+        write_mission(
+            tmp_path,
+            edited('ooi = "painting"\n', 'ooi = "painting"\nsettle_s = 0.5\n'),
+        )
+    )
+    (warning,) = [w for w in hurried.warnings if "filming window opens" in w]
+    assert warning.startswith("segment[1] (painting): its filming window opens 0.5 s after")
+    needed = float(warning.split("needs at least ")[1].split(" s")[0])
+    assert 2.0 < needed < 10.0
+    fix = float(warning.split("Fix: set segment[1].settle_s = ")[1])
+    assert needed <= fix < needed + 1.1

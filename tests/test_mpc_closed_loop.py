@@ -38,7 +38,7 @@ def _assert_every_plan_feasible(results, params: MPCParams = DEFAULT_PARAMS):
             assert solve.min_constraint >= -1e-6, solve
             assert solve.relaxed_m == 0.0, solve
         for plan in result.plans.values():
-            assert np.all(plan.inputs[:, 0] >= params.v_min_m_s - 1e-9)
+            assert np.all(plan.inputs[:, 0] >= params.v_back_m_s - 1e-9)
             assert np.all(
                 np.abs(plan.inputs[:, 1:]) <= [params.w_max_m_s, params.curvature_max_1_m]
             )

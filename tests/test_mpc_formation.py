@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from lightcrew.controllers.formation import (
+    ViewClearance,
     desired_light_position,
     desired_light_positions_along,
     gimbal_angles_to_target,
@@ -15,6 +16,7 @@ from lightcrew.controllers.formation import (
     role_angle_rad,
     role_light_distance_m,
 )
+from lightcrew.controllers.view_pyramid import signed_distance
 from lightcrew.photometry import illuminance_lux
 
 CAMERA = np.array([0.0, 0.0, 1.5])
@@ -87,6 +89,36 @@ def test_vectorised_positions_match_the_single_point_form():
         np.testing.assert_allclose(out[i], expected, atol=1e-12)
 
 
+def _places(view, lux=150.0, d_max=10.0, camera=CAMERA, target=TARGET):
+    normal = np.array([[-1.0, 0.0, 0.0]])
+    return desired_light_positions_along(
+        camera[None], target[None], normal, np.array([-math.pi / 4]), np.zeros(1),
+        np.array([lux]), np.full(1, 1.5), np.full(1, d_max), 2500.0, view=view,
+    )[0]  # fmt: skip
+
+
+def test_a_place_in_the_view_barrier_moves_out_along_its_bearing_until_clear():
+    view = ViewClearance(math.radians(49.0), math.radians(41.0), clearance_m=1.9)
+    plain, moved = _places(None), _places(view)
+    look = TARGET - CAMERA
+    yaw, pitch = math.atan2(look[1], look[0]), math.atan2(look[2], np.hypot(*look[:2]))
+    clearance = [float(signed_distance(p, CAMERA, yaw, pitch, view.half_h_rad, view.half_v_rad))
+                 for p in (plain, moved)]  # fmt: skip
+    assert clearance[0] < 1.9  # the lux distance (3.4 m) sits in the barrier's reach ...
+    assert clearance[1] == pytest.approx(1.9, abs=1e-9)  # ... the moved place just clears it
+    # Same bearing from the target (the role angle holds), only farther.
+    u0, u1 = (plain - TARGET) / np.linalg.norm(plain - TARGET), moved - TARGET
+    np.testing.assert_allclose(u1 / np.linalg.norm(u1), u0, atol=1e-12)
+    assert np.linalg.norm(moved - TARGET) > np.linalg.norm(plain - TARGET) + 0.5
+    # Never past the segment's farthest distance; a place already clear is left alone.
+    capped = _places(view, d_max=4.0)
+    assert np.linalg.norm(capped - TARGET) == pytest.approx(4.0)
+    near_camera = np.array([2.5, 0.0, 1.5])  # closer in: the lux place is behind its view
+    np.testing.assert_allclose(
+        _places(view, camera=near_camera), _places(None, camera=near_camera), atol=1e-12
+    )
+
+
 def test_gimbal_aims_at_the_target():
     yaw, pitch = gimbal_angles_to_target(CAMERA, TARGET)
     assert float(yaw) == pytest.approx(0.0)
@@ -124,3 +156,20 @@ def test_plan_pitch_tilts_at_the_gimbal_rate_bound_at_a_change_of_ooi():
     # It got there: aimed at the low OoI once the tilt is done.
     target = np.array(low) - plan.positions_m[-1]
     assert pitch[-1] == pytest.approx(math.atan2(target[2], math.hypot(*target[:2])), abs=1e-6)
+
+
+def test_the_shot_holds_until_its_cut_when_asked():
+    from lightcrew.controllers.reference import MissionReference
+    from tests.mpc_worlds import segment
+
+    first, second = [5.0, 0.0, 2.0], [0.0, 5.0, 2.0]
+    reference = MissionReference(
+        np.array([0.0, 20.0]),
+        np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0]]),
+        (segment(0.0, 10.0, first, [-1, 0, 0]), segment(10.0, 20.0, second, [0, -1, 0])),
+    )
+    times = 8.0 + 0.5 * np.arange(1, 9)  # a horizon reaching 2 s past the cut at 10 s
+    assert list(reference.segment_indices(times)) == [0, 0, 0, 1, 1, 1, 1, 1]  # the paper's
+    assert list(reference.segment_indices(times, now_s=8.0)) == [0] * 8  # held until the cut
+    assert list(reference.segment_indices(times, now_s=10.0)) == [0, 0, 0, 1, 1, 1, 1, 1]
+    np.testing.assert_allclose(reference.ooi_targets(times, now_s=8.0), [first] * 8)

@@ -85,3 +85,19 @@ def test_unusable_out_folders_are_refused_before_flying(tmp_path: Path, make, ma
 def test_too_little_free_space_is_refused(tmp_path: Path) -> None:
     with pytest.raises(OutputFolderError, match="MB free, and this run needs about"):
         check_output_folder(tmp_path / "run", overwrite=False, expected_bytes=10**18)
+
+
+@pytest.mark.parametrize("command", ["run", "check", "batch"])
+def test_an_empty_out_is_a_usage_error_for_every_command(
+    command: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    from lightcrew.cli import main
+    from lightcrew.paths import scenes_dir
+
+    monkeypatch.chdir(tmp_path)  # Path("") is this folder: nothing may land here
+    given = scenes_dir() / ("batches/smoke.toml" if command == "batch" else "tour_unused.toml")
+    with pytest.raises(SystemExit) as stop:
+        main([command, str(given), "--out", ""])
+    assert stop.value.code == 2
+    assert "--out: empty path" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())

@@ -5,8 +5,8 @@
   Spotlight "spot": along the pitch body's +x, 1 cm ahead of the lamp's front face.
   attenuation "0 0 1": exact inverse square, so with the renderer's model
   pixel/255 = albedo * diffuse * cos(incidence) * cos(off_axis)^exponent / d^2 and
-  diffuse = intensity_cd / full_scale_lux (lightcrew.sim.photometry): 2500 cd at 300 lux full
-  scale gives diffuse 8.33333. cutoff 45 deg, exponent 9 (cos(45 deg)^9 = 0.044: a soft edge;
+  diffuse = intensity_cd / full_scale_lux (lightcrew.sim.photometry): 5000 cd at 300 lux full
+  scale gives diffuse 16.6667. cutoff 45 deg, exponent 9 (cos(45 deg)^9 = 0.044: a soft edge;
   half intensity at 22.6 deg off axis). The fleet builder sets diffuse from a requested intensity.
   Gimbal joints as in x500_camera.xml. Total mass 2.264 kg.
 -->
@@ -29,7 +29,7 @@
           <geom name="lamp_face" type="cylinder" size="0.03 0.002" pos="0.036 0 0" zaxis="1 0 0" material="x500_lamp"/>
           <light name="spot" type="spot" mode="fixed" pos="0.048 0 0" dir="1 0 0" castshadow="true"
                  cutoff="45" exponent="9" attenuation="0 0 1"
-                 diffuse="8.33333 8.33333 8.33333" ambient="0 0 0" specular="0.3 0.3 0.3"/>
+                 diffuse="16.6667 16.6667 16.6667" ambient="0 0 0" specular="0.3 0.3 0.3"/>
         </body>
       </body>
     </body>

@@ -9,9 +9,23 @@ processes:
 - ``ray``: ``ray.remote`` tasks, ``ray.init()`` on this machine (``num_cpus`` = workers) or on a
   cluster given its ``address`` (docs/batch.md). Needs the optional ``ray`` package.
 
-Ctrl-C (or a KeyboardInterrupt raised by ``on_outcome``) stops the batch at once: runs in flight
-are dropped (their temporary folders are removed on the next start), finished runs stay, and
-the table and summary are written for what is done. Rerunning the same command resumes.
+Signals (docs/batch.md, "Stopping a batch"):
+
+- the first Ctrl-C (SIGINT) starts no new run: the runs in flight finish normally (runs are
+  handed to the backend at most ``workers`` at a time, so none is queued), then the table and
+  summary are written, the runs never started marked ``interrupted``;
+- a second Ctrl-C, or SIGTERM, or a KeyboardInterrupt raised by ``on_outcome``, stops now: the
+  runs in flight are dropped (their worker processes ended, their temporary folders removed),
+  the finished ones stay, and the table and summary are written for what is done, the rest
+  marked ``interrupted``. Further signals cannot interrupt that write (it takes well under a
+  second; only the plots, written last, are skipped on a further signal).
+
+Either way :func:`run_batch` raises KeyboardInterrupt after writing, and rerunning the same
+command resumes.
+
+One piece (over 400 lines): the two backends' outcome streams, the window that hands them runs
+and the marked writing of a stopped batch all answer to one stop request and one set of
+outcomes; the task, the spec and the results table live in their own modules.
 """
 
 from __future__ import annotations
@@ -20,9 +34,11 @@ import multiprocessing
 import shutil
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +63,7 @@ from lightcrew.batch.task import (
     run_task,
 )
 from lightcrew.errors import InputError
+from lightcrew.run.signals import STOP, StopRequest
 
 BACKENDS = ("local", "ray")
 RUNS_FOLDER = "runs"
@@ -72,32 +89,61 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+INTERRUPTED = "interrupted"
+"""Table status of a run a stopped batch did not finish (never started, or dropped in flight)."""
+
+
+class _Window:
+    """The tasks not yet handed to a backend, handed out at most ``size`` in flight at a time
+    and none once a stop is requested (so a first Ctrl-C starts nothing new)."""
+
+    def __init__(self, tasks: Sequence[RunTask], size: int, stop: StopRequest) -> None:
+        self.queue = list(reversed(tasks))
+        self.size = max(size, 1)
+        self.stop = stop
+
+    def take(self, in_flight: int) -> list[RunTask]:
+        taken = []
+        while self.queue and in_flight + len(taken) < self.size and not self.stop.requested:
+            taken.append(self.queue.pop())
+        return taken
+
+
 def _local_outcomes(
-    tasks: Sequence[RunTask], runs_dir: Path, workers: int
-) -> Iterator[TaskOutcome]:
+    tasks: Sequence[RunTask], runs_dir: Path, workers: int, stop: StopRequest
+) -> Iterator[TaskOutcome | None]:
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint)
-    pending: dict[Future, RunTask] = {pool.submit(run_task, t, str(runs_dir)): t for t in tasks}
+    window = _Window(tasks, workers, stop)
+    pending: dict[Future, RunTask] = {}
     try:
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+        while True:
+            for task in window.take(len(pending)):
+                pending[pool.submit(run_task, task, str(runs_dir))] = task
+            if not pending:
+                break
+            done, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
             for future in done:
                 task = pending.pop(future)
                 try:
                     yield future.result()
                 except Exception as error:  # the worker died (e.g. a segfault in native code)
                     yield TaskOutcome(task.run_id, FAILED, f"worker: {error!r}", None, 0.0)
+            if not done:
+                yield None  # lets the driver see a first Ctrl-C while runs are in flight
     finally:
-        if pending:  # interrupted: drop queued runs and stop the workers in flight now
-            # The executor has no public way to stop running tasks: end its processes.
-            processes = list(getattr(pool, "_processes", {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
-            for process in processes:
-                process.terminate()
-            for process in processes:
-                process.join(timeout=10)
-        else:
-            pool.shutdown(wait=True)
+        with stop.shielded():
+            if pending:  # stopped now: end the workers in flight
+                # The executor has no public way to stop running tasks: end its processes.
+                processes = list(getattr(pool, "_processes", {}).values())
+                pool.shutdown(wait=False, cancel_futures=True)
+                for process in processes:
+                    process.terminate()
+                for process in processes:
+                    process.join(timeout=10)
+                _clean_temporaries(runs_dir)
+            else:
+                pool.shutdown(wait=True)
 
 
 RAY_CONNECT_TIMEOUT_S = 3.0
@@ -134,8 +180,8 @@ def _check_reachable(address: str) -> None:
 
 
 def _ray_outcomes(
-    tasks: Sequence[RunTask], runs_dir: Path, workers: int, address: str | None
-) -> Iterator[TaskOutcome]:
+    tasks: Sequence[RunTask], runs_dir: Path, workers: int, address: str | None, stop: StopRequest
+) -> Iterator[TaskOutcome | None]:
     try:
         import ray
     except ImportError:
@@ -165,21 +211,33 @@ def _ray_outcomes(
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(num_cpus=1, max_retries=0)(run_task)
-    pending = {remote.remote(t, str(runs_dir)): t for t in tasks}
+    # As many in flight as the cluster has CPUs: none waits queued in Ray when a stop comes.
+    cpus = int(ray.cluster_resources().get("CPU", workers)) if address else workers
+    window = _Window(tasks, cpus, stop)
+    pending: dict[Any, RunTask] = {}
     try:
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
+        while True:
+            for task in window.take(len(pending)):
+                pending[remote.remote(task, str(runs_dir))] = task
+            if not pending:
+                break
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
             for ref in done:
                 task = pending.pop(ref)
                 try:
                     yield ray.get(ref)
                 except Exception as error:  # the worker died
                     yield TaskOutcome(task.run_id, FAILED, f"worker: {error!r}", None, 0.0)
+            if not done:
+                yield None  # lets the driver see a first Ctrl-C while runs are in flight
     finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
-        if started_here:
-            ray.shutdown()
+        with stop.shielded():
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            if started_here:
+                ray.shutdown()
+            if pending:
+                _clean_temporaries(runs_dir)
 
 
 def _previous(task: RunTask, runs_dir: Path) -> TaskOutcome | None:
@@ -213,7 +271,9 @@ def run_batch(
 
     Runs with a complete metrics.json are skipped (resume); ``only``: just these run ids.
     ``on_outcome`` is called in the driver after each run flown (tests interrupt through it).
-    Raises KeyboardInterrupt after writing the partial results when interrupted.
+    SIGINT and SIGTERM are caught while it runs in the main thread (module doc: a first Ctrl-C
+    drains, a second one or SIGTERM stops now). Raises KeyboardInterrupt after writing the
+    partial results, marked, when stopped.
     """
     if backend not in BACKENDS:
         raise InputError(None, "--backend", f"unknown backend {backend!r}", "use local or ray")
@@ -233,6 +293,56 @@ def run_batch(
     todo = [t for t in tasks if t.run_id not in outcomes]
     skipped = len(outcomes)
     started = time.perf_counter()
+    with _stop_installed() as stop:
+        interrupted, stopped_now = _fly(
+            spec, tasks, todo, outcomes, runs_dir, workers, backend, address, stop, progress,
+            on_outcome,
+        )  # fmt: skip
+        interrupted |= stop.requested
+        marks = _interruption_marks(tasks, outcomes, stop, stopped_now) if interrupted else {}
+        summary = write_outputs(spec, out_dir, tasks, outcomes, marks, stop)
+    ordered = tuple(outcomes[t.run_id] for t in tasks if t.run_id in outcomes)
+    result = BatchResult(
+        out_dir=out_dir,
+        outcomes=ordered,
+        flown=len(ordered) - skipped,
+        skipped=skipped,
+        failed=sum(o.status == FAILED for o in ordered),
+        interrupted=interrupted,
+        wall_s=time.perf_counter() - started,
+        summary=summary,
+    )
+    if interrupted:
+        raise KeyboardInterrupt
+    return result
+
+
+@contextmanager
+def _stop_installed() -> Iterator[StopRequest]:
+    """The process's stop request, with SIGINT/SIGTERM caught when in the main thread (signal
+    handlers can only be set there; elsewhere Ctrl-C is the caller's)."""
+    if threading.current_thread() is threading.main_thread():
+        with STOP.installed(immediate=(signal.SIGTERM,)) as stop:
+            yield stop
+    else:
+        yield StopRequest()
+
+
+def _fly(
+    spec: BatchSpec,
+    tasks: Sequence[RunTask],
+    todo: Sequence[RunTask],
+    outcomes: dict[str, TaskOutcome],
+    runs_dir: Path,
+    workers: int,
+    backend: str,
+    address: str | None,
+    stop: StopRequest,
+    progress: bool,
+    on_outcome: Callable[[TaskOutcome], None] | None,
+) -> tuple[bool, bool]:
+    """Fly ``todo`` into ``outcomes``; returns (interrupted, stopped now: runs were dropped)."""
+    skipped = len(tasks) - len(todo)
     bar = tqdm(
         total=len(tasks),
         initial=skipped,
@@ -244,15 +354,24 @@ def run_batch(
     )
     counts = {FINISHED: skipped, FAILED: 0}
     bar.set_postfix_str(_postfix(counts[FINISHED], 0, len(todo)), refresh=False)
-    interrupted = False
     stream = (
-        _local_outcomes(todo, runs_dir, min(workers, max(len(todo), 1)))
+        _local_outcomes(todo, runs_dir, min(workers, max(len(todo), 1)), stop)
         if backend == "local"
-        else _ray_outcomes(todo, runs_dir, workers, address)
+        else _ray_outcomes(todo, runs_dir, workers, address, stop)
     )
+    announced = False
     try:
         if todo:
             for outcome in stream:
+                if stop.requested and not announced:
+                    announced = True
+                    bar.write(
+                        f"{stop.describe()}: no new runs; the runs in flight finish first "
+                        "(Ctrl-C again to stop them now)",
+                        file=sys.stderr,
+                    )
+                if outcome is None:
+                    continue
                 outcomes[outcome.run_id] = outcome
                 counts[outcome.status] += 1
                 bar.set_postfix_str(
@@ -263,44 +382,68 @@ def run_batch(
                 if on_outcome is not None:
                     on_outcome(outcome)
     except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        if hasattr(stream, "close"):
-            stream.close()
+        with stop.shielded():
+            stream.close()  # ends the workers in flight
+            bar.close()
+        return True, True
+    with stop.shielded():
+        stream.close()
         bar.close()
+    return stop.requested, False
 
-    ordered = tuple(outcomes[t.run_id] for t in tasks if t.run_id in outcomes)
-    summary = write_outputs(spec, out_dir, tasks, outcomes)
-    result = BatchResult(
-        out_dir=out_dir,
-        outcomes=ordered,
-        flown=len(ordered) - skipped,
-        skipped=skipped,
-        failed=counts[FAILED],
-        interrupted=interrupted,
-        wall_s=time.perf_counter() - started,
-        summary=summary,
-    )
-    if interrupted:
-        raise KeyboardInterrupt
-    return result
+
+def _interruption_marks(
+    tasks: Sequence[RunTask], outcomes: dict[str, TaskOutcome], stop: StopRequest, now: bool
+) -> dict[str, str]:
+    """run id -> why it has no result, for the runs a stopped batch did not finish."""
+    what = stop.describe() or "an interrupt"
+    if now:
+        why = f"not finished: the batch was stopped by {what}"
+    else:
+        why = f"not started: the batch was drained after {what}"
+    return {
+        t.run_id: f"{why}; rerun the command to resume" for t in tasks if t.run_id not in outcomes
+    }
 
 
 def write_outputs(
-    spec: BatchSpec, out_dir: Path, tasks: Sequence[RunTask], outcomes: dict[str, TaskOutcome]
+    spec: BatchSpec,
+    out_dir: Path,
+    tasks: Sequence[RunTask],
+    outcomes: dict[str, TaskOutcome],
+    interrupted: dict[str, str] | None = None,
+    stop: StopRequest | None = None,
 ) -> dict[str, Any]:
-    """results.parquet/.csv, summary.json and plots for the runs with an outcome."""
-    rows = []
+    """results.parquet/.csv, summary.json and plots for the runs with an outcome.
+
+    ``interrupted``: run id -> why, for the runs of a stopped batch with no outcome: they get a
+    table row of status ``interrupted`` and are counted apart in the summary (``interrupted``,
+    ``stopped_by``), which describes the runs that ended. The table and the summary are written
+    shielded from further stop signals (``stop``); a signal during the plots only skips them.
+    """
+    interrupted = interrupted or {}
+    rows, ended = [], []
     for task in tasks:
         outcome = outcomes.get(task.run_id)
-        if outcome is None:
-            continue
-        rows.append(row(task.spec_columns(), outcome.status, outcome.error, outcome.metrics))
+        if outcome is not None:
+            rows.append(row(task.spec_columns(), outcome.status, outcome.error, outcome.metrics))
+            ended.append(True)
+        elif task.run_id in interrupted:
+            rows.append(row(task.spec_columns(), INTERRUPTED, interrupted[task.run_id], None))
+            ended.append(False)
     if not rows:
         return {}
-    frame = results_frame(rows)
-    write_results(frame, out_dir)
-    summary = summarize(frame, spec.name)
-    write_plots(frame, summary, out_dir)
-    write_summary(summary, out_dir)
+    stop = stop or StopRequest()
+    with stop.shielded():
+        frame = results_frame(rows)
+        write_results(frame, out_dir)
+        flown = frame[ended].reset_index(drop=True)
+        summary = summarize(flown, spec.name) if len(flown) else {"batch": spec.name, "runs": 0}
+        if interrupted:
+            summary["interrupted"] = len(interrupted)
+            summary["stopped_by"] = stop.signal.name if stop.signal else "KeyboardInterrupt"
+        write_summary(summary, out_dir)
+    if len(flown):
+        with suppress(KeyboardInterrupt):  # a further stop signal: the plots only are lost
+            write_plots(flown, summary, out_dir)
     return summary

@@ -3,16 +3,21 @@
 Missions × seeds × fault sets × parameter overrides (docs/batch.md). Finished runs are skipped
 on rerun; each run's outputs land in ``DIR/runs/<run_id>/``; ``DIR/results.parquet``,
 ``results.csv``, ``summary.json`` and ``plots/`` describe the whole batch. Exit status 0 when
-every run finished (whatever its flight's exit status), 1 when any run failed, 130 on Ctrl-C.
+every run finished (whatever its flight's exit status), 1 when any run failed, 130 on Ctrl-C
+(the first lets the runs in flight finish, a second stops them), 143 on SIGTERM (stops now);
+a stopped batch still writes its table and summary, the runs it did not finish marked
+``interrupted`` (docs/batch.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from lightcrew.commands import input_path
+from lightcrew.commands.run import output_path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     parser.add_argument("spec", type=input_path, help="batch spec .toml")
-    parser.add_argument("--out", type=Path, default=None, help="output folder (resumable)")
+    parser.add_argument("--out", type=output_path, default=None, help="output folder (resumable)")
     parser.add_argument(
         "--workers",
         type=int,
@@ -73,15 +78,18 @@ def run(args: argparse.Namespace) -> int:
             f"use --workers {os.cpu_count() or 1} here, or leave it out for the CPU count",
         )
     workers = args.workers or os.cpu_count() or 1
-    result = run_batch(
-        spec,
-        args.out,
-        workers=workers,
-        backend=args.backend,
-        address=args.address,
-        only=args.only,
-        progress=not args.quiet,
-    )
+    try:
+        result = run_batch(
+            spec,
+            args.out,
+            workers=workers,
+            backend=args.backend,
+            address=args.address,
+            only=args.only,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        return _stopped(args.out)
     summary = result.summary
     print(
         f"batch {spec.name}: {len(result.outcomes)} runs ({result.flown} flown, "
@@ -93,6 +101,27 @@ def run(args: argparse.Namespace) -> int:
     print(f"results: {args.out / 'results.parquet'}, summary: {args.out / 'summary.json'}")
     _write_report(args.out)
     return 1 if summary.get("failed") else 0
+
+
+def _stopped(out: Path) -> int:
+    """The lines and exit status (130 after Ctrl-C, 143 after SIGTERM) of a stopped batch,
+    whose table and summary :func:`~lightcrew.batch.runner.run_batch` wrote, marked."""
+    import json
+
+    from lightcrew.run.signals import EXIT_CODES, STOP
+
+    try:
+        summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        summary = {}
+    print(
+        f"batch stopped ({STOP.describe() or 'interrupted'}): {summary.get('finished', 0)} runs "
+        f"finished, {summary.get('failed', 0)} failed, {summary.get('interrupted', 0)} not "
+        f"finished (marked interrupted in {out / 'results.parquet'}); rerun the same command "
+        "to resume",
+        file=sys.stderr,
+    )
+    return EXIT_CODES.get(STOP.signal, 130)
 
 
 def _write_report(out: Path) -> None:

@@ -1,7 +1,12 @@
 """``lightcrew check [MISSION...] [--seeds K] [--score]``: fly missions headless, gate CI.
 
 Exit status 1 if any run collides, has a view intrusion (``fov_intrusion_s`` > 0) or does not
-complete; 0 otherwise. Each run's outputs go to ``--out/<mission>-seed<k>/`` (no videos).
+complete; 0 otherwise; 130 (Ctrl-C) or 143 (SIGTERM) when stopped. Each run's outputs go to
+``--out/<mission>-seed<k>/`` (no videos), each folder a transaction (``RunFolder``): a rerun
+replaces an earlier check's run whole, never mixing their files; one check at a time holds
+``--out`` (a lock). A stop signal ends the run flying in this process (its outputs written,
+marked ``interrupted``) and starts no other; the runs of ``--workers`` processes in flight
+finish, unless a second signal stops them now.
 
 Light scoring is off by default: the check is a flight-safety gate, its verdict never reads a
 light score, and scoring renders (seconds per segment on a CPU) would only lengthen CI and make
@@ -18,7 +23,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lightcrew.commands import input_path
-from lightcrew.commands.run import add_fault_argument, add_guidance_argument
+from lightcrew.commands.run import (
+    add_fault_argument,
+    add_guidance_argument,
+    check_option_ranges,
+    output_path,
+)
 from lightcrew.errors import InputError
 from lightcrew.evaluation.gate_mission import unexplained_losses
 
@@ -58,10 +68,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "missions", nargs="*", type=input_path, help="mission .toml files (default: tour)"
     )
     parser.add_argument("--seeds", type=int, default=1, help="seeds 0..K-1 per mission (1)")
-    parser.add_argument("--out", type=Path, default=Path("runs/check"), help="output folder")
+    parser.add_argument("--out", type=output_path, default=Path("runs/check"), help="output folder")
     parser.add_argument("--timeout", type=float, default=None, help="wall-clock budget per run")
     parser.add_argument(
-        "--duration", type=float, default=None, help="fly only the first N sim s of each mission"
+        "--duration",
+        type=float,
+        default=None,
+        help="fly only the first N sim s of each mission",
     )
     parser.add_argument("--progress", action="store_true", help="show each run's progress bar")
     parser.add_argument(
@@ -150,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
     from lightcrew.paths import default_mission
     from lightcrew.run.config import RunConfig
 
+    check_option_ranges(args, ("--duration", "--timeout"))
     if not 1 <= args.seeds <= MAX_SEEDS:
         raise InputError(
             None,
@@ -167,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             None, "--workers", f"must be in 1..64, got {args.workers}", "use --workers 2 here"
         )
-    from lightcrew.run.out_dir import check_output_folder
+    from lightcrew.run.out_dir import FolderLock, check_output_folder
 
     check_output_folder(args.out, overwrite=True)  # a file or an unwritable path: before flying
     missions = list(args.missions) or [default_mission()]
@@ -192,6 +206,39 @@ def run(args: argparse.Namespace) -> int:
                 safety_filter=not args.no_safety_filter,
             )
             jobs.append((mission, seed, config))
+    for _, _, config in jobs:
+        _refuse_foreign_folder(config.out_dir)
+    from lightcrew.run.signals import EXIT_CODES, STOP
+
+    # One check at a time into --out; each run's folder is its own transaction (_fly).
+    with FolderLock(args.out), STOP.installed():
+        failed = _fly_all(args, jobs)
+    if STOP.signal is not None:
+        print(f"check: stopped by {STOP.describe()}; the runs above are kept in {args.out}")
+        return EXIT_CODES[STOP.signal]
+    return 1 if failed else 0
+
+
+def _refuse_foreign_folder(folder: Path) -> None:
+    """A run's folder is replaced whole by the check's rerun: refuse one that holds files but
+    no earlier run (no metrics.json), before anything flies."""
+    if folder.is_dir() and any(folder.iterdir()) and not (folder / "metrics.json").exists():
+        raise InputError(
+            None,
+            "--out",
+            f"{str(folder)!r} holds files that are not an earlier run, and the check would "
+            "replace it whole",
+            "choose another --out, or move those files away",
+        )
+
+
+def _fly_all(args: argparse.Namespace, jobs: list) -> bool:
+    """Fly ``jobs`` (one process or a pool), print a row per run and the table; True if any
+    run fails the check. A stop signal ends the run in flight (outputs written, marked) and
+    flies no other (lightcrew.run.signals); a second one stops the pool's runs now."""
+    from lightcrew.run.signals import STOP
+
+    pool = None
     if args.workers == 1 or len(jobs) == 1:
         results = (_fly(mission, config, args.fault) for mission, _, config in jobs)
     else:
@@ -200,41 +247,68 @@ def run(args: argparse.Namespace) -> int:
 
         pool = ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn"))
         results = pool.map(_fly, *zip(*[(m, c, args.fault) for m, _, c in jobs], strict=True))
-    rows, failed, flown = [], False, []
-    for (mission, seed, _), m in zip(jobs, results, strict=True):
-        flown.append(m)
-        result = verdict(m, args.safety_only)
-        failed |= result != "ok"
-        rows.append(
-            [
-                mission.stem,
-                str(seed),
-                m.exit_status,
-                _fmt(m.sim_time_s, 1),
-                _fmt(m.realtime_factor, 1),
-                str(m.flight.collisions),
-                _fmt(m.flight.fov_intrusion_s),
-                _fmt(m.flight.min_clearance_m),
-                _fmt(m.flight.min_separation_m),
-                _fmt(m.flight.tracking_rmse_m),
-                str(m.mpc.failures),
-                _fmt(mean_quality(m)),
-                result,
-            ]
-        )
-        print(f"{mission.stem} seed {seed}: {m.exit_status}, {result}", flush=True)
-        for reason in unexplained_losses(m.lighting_held):
-            print(f"  shot lost: {reason}", flush=True)
+    rows, failed, flown, stopped_now = [], False, [], False
+    try:
+        for (mission, seed, _), m in zip(jobs, results, strict=True):
+            failed |= _report_row(args, mission, seed, m, rows, flown)
+            if STOP.requested:  # no other run starts
+                break
+    except KeyboardInterrupt:  # a second stop signal: stop the pool's runs in flight now
+        stopped_now = True
+    finally:
+        if pool is not None:
+            with STOP.shielded():
+                processes = list(getattr(pool, "_processes", {}).values())
+                pool.shutdown(wait=False, cancel_futures=True)
+                if stopped_now:  # their folders stay hidden, removed by the next check
+                    for process in processes:
+                        process.terminate()
+                for process in processes:
+                    process.join()
     print()
     print(format_table(rows))
     print(summary_line(flown, args.safety_only))
     print("check:", "FAILED" if failed else "passed")
-    return 1 if failed else 0
+    return failed
+
+
+def _report_row(args, mission: Path, seed: int, m: RunMetrics, rows: list, flown: list) -> bool:
+    """Print and keep one run's row; True if it fails the check."""
+    flown.append(m)
+    result = verdict(m, args.safety_only)
+    rows.append(
+        [
+            mission.stem,
+            str(seed),
+            m.exit_status,
+            _fmt(m.sim_time_s, 1),
+            _fmt(m.realtime_factor, 1),
+            str(m.flight.collisions),
+            _fmt(m.flight.fov_intrusion_s),
+            _fmt(m.flight.min_clearance_m),
+            _fmt(m.flight.min_separation_m),
+            _fmt(m.flight.tracking_rmse_m),
+            str(m.mpc.failures),
+            _fmt(mean_quality(m)),
+            result,
+        ]
+    )
+    print(f"{mission.stem} seed {seed}: {m.exit_status}, {result}", flush=True)
+    for reason in unexplained_losses(m.lighting_held):
+        print(f"  shot lost: {reason}", flush=True)
+    return result != "ok"
 
 
 def _fly(mission: Path, config, faults: list[str]) -> RunMetrics:
     """One run of the check (module level: worker processes import it; the metrics come back
-    pickled)."""
+    pickled), into its folder as a transaction (lightcrew.run.out_dir.RunFolder): an earlier
+    check's run there is replaced whole, never mixed with this one's files."""
+    from dataclasses import replace
+
+    from lightcrew.run.out_dir import RunFolder
     from lightcrew.run.runner import run_mission
 
-    return run_mission(mission, config, faults).metrics
+    with RunFolder(config.out_dir, overwrite=True) as folder:
+        metrics = run_mission(mission, replace(config, out_dir=folder.staging), faults).metrics
+        folder.commit()
+    return metrics

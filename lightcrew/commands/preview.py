@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from lightcrew.commands import input_path
-from lightcrew.commands.run import video_arguments_error
+from lightcrew.commands.run import VIDEO_OPTIONS, check_option_ranges, video_arguments_error
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from lightcrew.evaluation.preflight import write_views
     from lightcrew.mission.loader import load_mission_and_scene
 
+    check_option_ranges(args, VIDEO_OPTIONS)
     try:
         settings = VideoSettings(
             width=args.width, height=args.height, fps=args.fps, max_frames=args.max_frames

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,6 +14,31 @@ from lightcrew.errors import InputError
 EXIT_CODES = {"completed": 0, "cut_short": 0, "interrupted": 130}
 """Process exit status per run exit status; any abort (collision, nan, ...) exits 1. A run cut
 short by ``--duration`` flew what was asked (0) but is not ``completed`` in metrics.json."""
+
+
+def check_option_ranges(args: argparse.Namespace, flags: tuple[str, ...]) -> None:
+    """Refuse a numeric option outside its documented range
+    (``lightcrew.mission.limits.OPTION_RANGES``; NaN and inf included) with one InputError
+    naming the flag, its range and a fix; call it first, before anything loads or flies."""
+    from lightcrew.mission.limits import OPTION_RANGES
+
+    for flag in flags:
+        value = getattr(args, flag.lstrip("-").replace("-", "_"), None)
+        if value is None:
+            continue
+        limit = OPTION_RANGES[flag]
+        if not limit.minimum <= value <= limit.maximum:
+            span = f"{limit.minimum:g}..{limit.maximum:g} {limit.unit}"
+            raise InputError(
+                None,
+                flag,
+                f"{value:g} is outside {span} ({limit.why})",
+                f"give {flag} within {span}, e.g. {flag} {limit.example}",
+            )
+
+
+VIDEO_OPTIONS = ("--width", "--height", "--fps", "--max-frames")
+"""The video options with a documented range (``lightcrew run`` and ``lightcrew preview``)."""
 
 
 def add_video_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,6 +55,14 @@ def add_video_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-frames", type=int, default=None, help="stop the video after N frames"
     )
     parser.add_argument("--no-overview", action="store_true", help="skip overview.mp4")
+    parser.add_argument(
+        "--render-workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="render the video frames in N worker processes beside and after the flight "
+        "(default: every core; 0 or 1: in the flight's process, frame by frame)",
+    )
     parser.add_argument(
         "--renderer",
         choices=("classic", "filament"),
@@ -114,9 +148,9 @@ def video_arguments_error(error: ValueError) -> InputError:
     """The clear error for video options a video configuration refused."""
     return InputError(
         None,
-        "--width/--height/--fps/--max-frames",
+        "--width/--height/--fps/--max-frames/--render-workers",
         str(error),
-        "use even sizes, fps > 0 and max-frames >= 1",
+        "use even sizes, fps > 0, max-frames >= 1 and render-workers >= 0",
     )
 
 
@@ -133,9 +167,20 @@ def video_config(args: argparse.Namespace):
             overview=not args.no_overview,
             max_frames=args.max_frames,
             renderer=args.renderer,
+            render_workers=render_workers(args),
         )
     except ValueError as error:
         raise video_arguments_error(error) from None
+
+
+def render_workers(args: argparse.Namespace) -> int:
+    """``--render-workers`` (None: every core this process may use)."""
+    value = getattr(args, "render_workers", 1)
+    if value is None:
+        from lightcrew.evaluation.video_workers import default_render_workers
+
+        return default_render_workers()
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -146,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
     from lightcrew.run.signals import EXIT_CODES as SIGNAL_EXIT_CODES
     from lightcrew.run.signals import STOP
 
+    check_option_ranges(args, (*VIDEO_OPTIONS, "--duration", "--timeout"))
     mission = args.mission if args.mission is not None else default_mission()
     out = args.out if args.out is not None else DEFAULT_OUT
     overwrite = args.overwrite or args.out is None
@@ -175,6 +221,11 @@ def run(args: argparse.Namespace) -> int:
     with RunFolder(out, overwrite=overwrite, expected_bytes=expected) as folder, STOP.installed():
         try:
             result = run_mission(mission, replace(config, out_dir=folder.staging), args.fault)
+        except KeyboardInterrupt:  # a second stop signal before the flight began: nothing flown
+            if STOP.signal is None:
+                raise
+            print(f"lightcrew run: stopped by {STOP.describe()} before flying", file=sys.stderr)
+            return SIGNAL_EXIT_CODES[STOP.signal]
         except OSError as error:
             if error.errno not in (errno.ENOSPC, errno.EACCES, errno.EROFS, errno.EDQUOT):
                 raise

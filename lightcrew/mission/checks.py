@@ -3,7 +3,8 @@
 Errors (MissionError): an OoI the scene lacks, a waypoint outside the interior box, a start
 inside an obstacle, too many lights, a planned light dose above its conservation limit.
 Warnings (returned as strings): waypoints inside or within ``r_a_m`` of an obstacle, path legs
-through obstacles, jumps faster than the speed limits, light distances clipped to the
+through obstacles, openings on the path narrower than 2·(``r_a_m`` + 0.1 m) (a gate the crew
+cannot pass at its margin), jumps faster than the speed limits, light distances clipped to the
 segment's bounds or raised by the height offset so far that the planned light gives more than
 half a stop above or below the requested illuminance (:func:`planned_light_illuminance`, the
 formation's own geometry), planned light positions inside obstacles or outside the interior.
@@ -12,6 +13,7 @@ The MPC is meant to cope with every warning (the paper's expert path was infeasi
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from pathlib import Path
 
@@ -20,12 +22,14 @@ import numpy as np
 
 from lightcrew.controllers.formation import (
     desired_light_position,
+    distance_clear_of_view_m,
     gimbal_angles_to_target,
     light_direction,
     role_angle_rad,
     role_illuminance_lux,
     role_light_distance_m,
 )
+from lightcrew.controllers.mpc_setup import view_clearance
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.params import MPCParams
 from lightcrew.controllers.start_poses import (
@@ -36,7 +40,7 @@ from lightcrew.controllers.start_poses import (
 from lightcrew.controllers.view_pyramid import half_angles_rad
 from lightcrew.errors import MissionError
 from lightcrew.mission.schema import TableReader, suggestion
-from lightcrew.mission.types import ExpertPath, Formation, Segment
+from lightcrew.mission.types import DEFAULT_SETTLE_S, ExpertPath, Formation, Segment
 from lightcrew.photometry import illuminance_lux
 from lightcrew.sim.airframe import hull_reach_m
 from lightcrew.sim.scene import ObjectOfInterest, SceneInfo
@@ -88,8 +92,10 @@ def _check_against_scene(
     warnings += _check_waypoint_clearance(root, path, mpc, obstacle_map)
     follower_starts(root.file, path, formation, mpc, scene, obstacle_map)  # refuses if none
     warnings += _check_legs(path, obstacle_map)
+    warnings += _check_openings(path, mpc, scene, obstacle_map)
     warnings += _check_speeds(path, mpc)
-    warnings += _check_lights(path, formation, scene, obstacle_map, mpc.r_a_m)
+    warnings += _check_lights(path, formation, scene, obstacle_map, mpc)
+    warnings += _check_settle(path, formation, scene, mpc)
     _check_dose(root, path, formation, hold_s)
     return warnings
 
@@ -184,6 +190,63 @@ def _check_legs(path: ExpertPath, obstacle_map: ObstacleMap) -> list[str]:
     return warnings
 
 
+PASSAGE_SLACK_M = 0.1
+"""Clearance a body origin needs beyond r_a in an opening, m: the route graph's 0.2 m grid
+finds a way through when about half of it remains (controllers/route_graph.py)."""
+
+
+def _check_openings(
+    path: ExpertPath, mpc: MPCParams, scene: SceneInfo, obstacle_map: ObstacleMap
+) -> list[str]:
+    """Gates and openings on the path narrower than the crew can pass at r_a (issue 22): the
+    cross-section of each leg's tightest place (controllers/passages.py, ~20 ms each)."""
+    from lightcrew.controllers.passages import narrow_openings
+
+    lift = np.array([0.0, 0.0, mpc.height_margin_m])
+    box = (np.asarray(scene.interior_min_m) + lift, np.asarray(scene.interior_max_m) - lift)
+    reach = hull_reach_m()
+    least = reach + HULL_MARGIN_M
+    tightest = {}  # one warning per opening (its bounding bodies): the tightest leg's
+    for o in narrow_openings(
+        path.positions_m,
+        obstacle_map,
+        threshold_m=mpc.r_a_m + PASSAGE_SLACK_M,
+        free_m=reach,
+        box_m=box,
+    ):
+        known = tightest.get(o.bounded_by)
+        if o.best_clearance_m + 1e-6 < mpc.r_a_m + PASSAGE_SLACK_M and (
+            known is None or o.best_clearance_m < known.best_clearance_m
+        ):
+            tightest[o.bounded_by] = o
+    warnings = []
+    for o in sorted(tightest.values(), key=lambda o: (o.leg, o.fraction)):
+        i = o.leg
+        t = path.times_s[i] + o.fraction * (path.times_s[i + 1] - path.times_s[i])
+        where = ", ".join(f"{v:.2f}" for v in o.point_m)
+        between = f" between {' and '.join(o.bounded_by)}" if o.bounded_by else ""
+        at_most = np.floor((o.best_clearance_m - PASSAGE_SLACK_M + 1e-6) * 100) / 100
+        if at_most >= least:
+            fix = (
+                f"lower limits.r_a_m to at most {at_most:.2f} m "
+                f"(at least {least:.2f} m, the hull reach {reach:.3f} m + {HULL_MARGIN_M} m; "
+                "r_s_m above it): the UAVs then pass it one at a time; or route the path "
+                "through a wider opening"
+            )
+        else:
+            fix = (
+                f"no UAV passes it with its hull {HULL_MARGIN_M} m clear (that needs an opening "
+                f"of {2 * (least + PASSAGE_SLACK_M):.2f} m): route the path through a wider one"
+            )
+        warnings.append(
+            f"the leg path[{i}] -> path[{i + 1}] (t = {t:.1f} s, at ({where}) m) passes an "
+            f"opening about {o.width_m:.2f} m wide{between}: body origins keep limits.r_a_m = "
+            f"{mpc.r_a_m:g} m from obstacles and need r_a_m + {PASSAGE_SLACK_M} m there, so the "
+            f"crew will stop in front of it. Fix: {fix}"
+        )
+    return warnings
+
+
 def _check_speeds(path: ExpertPath, mpc: MPCParams) -> list[str]:
     warnings = []
     steps = np.diff(path.positions_m, axis=0)
@@ -205,14 +268,16 @@ def planned_light_illuminance(
     role: str,
     segment: Segment,
     formation: Formation,
+    mpc: MPCParams | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Where the formation puts ``role``'s light for each camera position (N, 3) and the
-    illuminance it then gives at the OoI target, ((N, 3) m, (N,) lux).
+    illuminance it then gives at the OoI target at full power, ((N, 3) m, (N,) lux).
 
     The positions are the formation's own (:func:`role_light_distance_m` and
     :func:`desired_light_position`, height offset included, as the MPC's
-    ``desired_light_positions_along``); the light is aimed at the target, so the illuminance is
-    ``I · cos(incidence) / r²`` from the actual light-to-target vector.
+    ``desired_light_positions_along``; with ``mpc``, each moved out along its bearing until it
+    clears the camera's view barrier, as the guided MPC does); the light is aimed at the
+    target, so the illuminance is ``I · cos(incidence) / r²`` from the light-to-target vector.
     """
     lights = np.array(
         [
@@ -239,10 +304,48 @@ def planned_light_illuminance(
             for camera in np.atleast_2d(cameras_m)
         ]
     ).reshape(-1, 3)
+    if mpc is not None:
+        cameras = np.atleast_2d(cameras_m)
+        lights = _clear_of_view(cameras, ooi, role, segment, formation, lights, mpc)
     to_light = lights - ooi.target_m
     r = np.linalg.norm(to_light, axis=-1)
     normal = np.asarray(ooi.normal, float) / np.linalg.norm(ooi.normal)
     return lights, illuminance_lux(formation.intensity_cd, r, to_light @ normal / r)
+
+
+def _dimmer_fix(formation: Formation, lux: float, lux_at_target: np.ndarray) -> str:
+    """How to make a light that falls short bright enough: the intensity that would do."""
+    needed_cd = formation.intensity_cd * lux / max(float(np.min(lux_at_target)), 1e-9)
+    return (
+        " (its place keeps its role angle and stays clear of the camera's view, which may "
+        "take it farther than the lux alone would). Fix: raise formation.intensity_cd to about "
+        f"{needed_cd:.0f} cd (the dimmer still gives {lux:g} lux), lower target_lux, or bring "
+        "the camera closer to the object"
+    )
+
+
+def _clear_of_view(
+    cameras_m: np.ndarray,
+    ooi: ObjectOfInterest,
+    role: str,
+    segment: Segment,
+    formation: Formation,
+    lights_m: np.ndarray,
+    mpc: MPCParams,
+) -> np.ndarray:
+    """``lights_m`` moved out along their bearings until clear of the view barrier (the
+    MPC's rule, ``formation.distance_clear_of_view_m``), (N, 3) m."""
+    view = view_clearance(mpc, formation.fov_horizontal_deg, formation.aspect_ratio, hull_reach_m())
+    target = np.broadcast_to(np.asarray(ooi.target_m, float), lights_m.shape)
+    offset = np.zeros_like(lights_m)
+    if role != "back":
+        offset[:, 2] = formation.geometry.light_height_offset_m
+    to_light = lights_m - offset - target
+    distance = np.linalg.norm(to_light, axis=-1)
+    direction = to_light / np.maximum(distance, 1e-12)[:, None]
+    pushed = distance_clear_of_view_m(cameras_m, target, direction, distance, view, offset)
+    pushed = np.minimum(pushed, np.maximum(distance, segment.light_distance_max_m))
+    return target + pushed[:, None] * direction + offset
 
 
 def _check_lights(
@@ -250,7 +353,7 @@ def _check_lights(
     formation: Formation,
     scene: SceneInfo,
     obstacle_map: ObstacleMap,
-    r_a_m: float,
+    mpc: MPCParams,
 ) -> list[str]:
     """Planned light distances and positions where the camera films each segment's OoI.
 
@@ -287,7 +390,7 @@ def _check_lights(
                 continue
             low, high = segment.light_distance_min_m, segment.light_distance_max_m
             lights, lux_at_target = planned_light_illuminance(
-                cameras, ooi, role, segment, formation
+                cameras, ooi, role, segment, formation, mpc
             )
             stops = np.log2(lux_at_target / lux)
             for too, off in (
@@ -295,6 +398,7 @@ def _check_lights(
                 ("dimmer", stops < -ILLUMINANCE_TOLERANCE_STOPS),
             ):
                 if np.any(off):
+                    fix = _dimmer_fix(formation, lux, lux_at_target[off])
                     extreme = np.max if too == "brighter" else np.min
                     warnings.append(
                         f"segment[{i}]: the planned {role} light gives "
@@ -303,7 +407,7 @@ def _check_lights(
                         f"for {lux:g} lux asked ({formation.intensity_cd:g} cd, light distance "
                         f"{low}-{high} m) at {int(np.sum(off))} of {len(cameras)} filming "
                         f"waypoints (t = {', '.join(f'{t:g}' for t in camera_times[off])} s): "
-                        f"it will be {too}"
+                        f"it will be {too}" + (fix if too == "dimmer" else "")
                     )
             clearance = obstacle_map.signed_distance(lights)
             outside = ~scene.contains(lights)
@@ -312,18 +416,70 @@ def _check_lights(
                     f"segment[{i}]: the planned {role} light position is outside the interior "
                     f"at {int(np.sum(outside))} of {len(lights)} filming waypoints"
                 )
-            elif np.any(clearance < r_a_m):
+            elif np.any(clearance < mpc.r_a_m):
                 worst = float(clearance.min())
                 body, _ = _nearest_obstacle(obstacle_map, lights[int(np.argmin(clearance))])
                 where = (
                     f"inside {body} ({-worst:.2f} m deep)"
                     if worst < 0
-                    else f"{worst:.2f} m from {body}, within r_a_m = {r_a_m} m"
+                    else f"{worst:.2f} m from {body}, within r_a_m = {mpc.r_a_m} m"
                 )
                 warnings.append(
                     f"segment[{i}]: the planned {role} light position is {where} at "
-                    f"{int(np.sum(clearance < r_a_m))} of {len(lights)} filming waypoints"
+                    f"{int(np.sum(clearance < mpc.r_a_m))} of {len(lights)} filming waypoints"
                 )
+    return warnings
+
+
+SETTLE_SPEED_M_S = 1.2
+"""Speed at which a light is taken to cross to its next place in :func:`_check_settle`, m/s
+(the guidance's route speed, controllers/guidance.py)."""
+
+
+def _check_settle(
+    path: ExpertPath, formation: Formation, scene: SceneInfo, mpc: MPCParams
+) -> list[str]:
+    """Segments whose filming window opens before the lights can be at their new places.
+
+    Each light crosses from its place at the previous segment's end to its place at this
+    window's start (straight, at :data:`SETTLE_SPEED_M_S`: a lower bound, obstacles make it
+    longer) and turns its gimbal between the two aims at ``gimbal_rate_max_rad_s``.
+    """
+    warnings = []
+    for i in range(1, len(path.segments)):
+        before, segment = path.segments[i - 1], path.segments[i]
+        settle = DEFAULT_SETTLE_S if segment.settle_s is None else segment.settle_s
+        opens = segment.t_start_s + min(settle, 0.5 * segment.duration_s)
+        cameras = path.position_at(np.array([segment.t_start_s, opens]))
+        old_ooi, new_ooi = scene.ooi(before.ooi), scene.ooi(segment.ooi)
+        worst = None
+        for role in formation.followers:
+            old = planned_light_illuminance(cameras[:1], old_ooi, role, before, formation, mpc)[0]
+            new = planned_light_illuminance(cameras[1:], new_ooi, role, segment, formation, mpc)[0]
+            travel = float(np.linalg.norm(new[0] - old[0])) / SETTLE_SPEED_M_S
+            aims = [gimbal_angles_to_target(p[0], o.target_m)[0]
+                    for p, o in ((old, old_ooi), (new, new_ooi))]  # fmt: skip
+            turn = abs(math.remainder(float(aims[1] - aims[0]), math.tau))
+            needed = max(travel, turn / mpc.gimbal_rate_max_rad_s)
+            if worst is None or needed > worst[1]:
+                worst = (role, needed, float(np.linalg.norm(new[0] - old[0])))
+        role, needed, distance = worst
+        if needed > opens - segment.t_start_s + 1e-6:
+            half = 0.5 * segment.duration_s
+            fix = (
+                f"set segment[{i}].settle_s = {np.ceil(needed):.0f}"
+                if needed <= half
+                else f"lengthen segment[{i}] to at least {2 * np.ceil(needed):.0f} s (the "
+                "filming window is at least half a segment) or set the camera so the lights "
+                "move less"
+            )
+            warnings.append(
+                f"segment[{i}] ({segment.ooi}): its filming window opens "
+                f"{opens - segment.t_start_s:.1f} s after the switch, but the {role} light needs "
+                f"at least {needed:.1f} s to get from its place for {before.ooi!r} to its new "
+                f"one ({distance:.1f} m at {SETTLE_SPEED_M_S} m/s, gimbal turn included): the "
+                f"shot will count it off its place. Fix: {fix}"
+            )
     return warnings
 
 

@@ -4,7 +4,8 @@ Every numeric field of a mission has a range a real crew could fly: a value outs
 typo or a hostile file, refused with one clear error naming the field, its range and the
 reason, before anything is flown or drawn. The caps on sizes keep a malformed file from
 exhausting memory or time (a 50 MB name drawn as a plot title, 100 000 waypoints, a mission
-that would fly for 1e300 s).
+that would fly for 1e300 s). :data:`OPTION_RANGES` gives the same for the numeric command-line
+options (``--width 100000``, ``--fps 0``, NaN): refused before anything loads.
 """
 
 from __future__ import annotations
@@ -58,6 +59,35 @@ MAX_FAULTS = 1_000
 """Most ``[[fault]]`` blocks."""
 
 
+@dataclass(frozen=True)
+class OptionRange:
+    """Inclusive range of one numeric command-line option, in ``unit``, why, and a value to
+    suggest in the error's fix."""
+
+    minimum: float
+    maximum: float
+    unit: str
+    why: str
+    example: str
+
+
+OPTION_RANGES: dict[str, OptionRange] = {
+    "--width": OptionRange(16, 7680, "px", "8K UHD is the widest H.264 video", "1280"),
+    "--height": OptionRange(16, 4320, "px", "8K UHD is the tallest H.264 video", "720"),
+    "--fps": OptionRange(
+        0.1, 240.0, "frames per simulated s", "each frame costs 0.1-0.3 s to render", "10"
+    ),
+    "--max-frames": OptionRange(
+        1, 100_000, "frames", "100 000 frames take hours to render on a CPU", "600"
+    ),
+    "--duration": OptionRange(
+        0.002, MAX_MISSION_DURATION_S, "s", "a mission is at most 1 h of flight", "60"
+    ),
+    "--timeout": OptionRange(0.001, 7 * 86_400.0, "s", "at most a week of wall-clock", "3600"),
+}
+"""Command-line option -> its range, checked as the command line is read (before flying)."""
+
+
 def field_range(key: str) -> FieldRange | None:
     """The documented range of a numeric field named ``key``, if it has one."""
     return PHYSICAL_RANGES.get(key)
@@ -70,7 +100,9 @@ __all__ = [
     "MAX_SEGMENTS",
     "MAX_STRING_CHARS",
     "MAX_WAYPOINTS",
+    "OPTION_RANGES",
     "PHYSICAL_RANGES",
     "FieldRange",
+    "OptionRange",
     "field_range",
 ]

@@ -52,6 +52,10 @@ DEFAULT_LIGHT_DISTANCE_MIN_M = 1.5
 DEFAULT_LIGHT_DISTANCE_MAX_M = 8.0
 
 
+DEFAULT_SETTLE_S = 10.0
+"""Settle time of a segment without its own ``settle_s``: after the segment's start, s."""
+
+
 @dataclass(frozen=True)
 class Segment:
     """One labelled part of the expert path, ``t_start_s <= t < t_end_s``.

@@ -97,7 +97,9 @@ def build_mpc(
     )
     reference = mission_reference(mission, scene)
     guide = build_guide(mission, scene, obstacle_map) if guided else None
-    return FormationMPC(mission.mpc, obstacle_map, reference, setup, rng=rng, guide=guide)
+    return FormationMPC(
+        mission.mpc, obstacle_map, reference, setup, rng=rng, guide=guide, keep_shot=guided
+    )
 
 
 def build_guide(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -> FormationGuide:
@@ -105,12 +107,25 @@ def build_guide(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -
     hard clearance r_a, inside the interior and its height margins."""
     p = mission.mpc
     graph = scene_route_graph(scene, obstacle_map, p.r_a_m, height_margin_m=p.height_margin_m)
+    wide_m = 0.5 * (p.r_a_m + p.r_s_m)
+    wide = (
+        scene_route_graph(scene, obstacle_map, wide_m, height_margin_m=p.height_margin_m)
+        if wide_m - p.r_a_m >= WIDE_ROUTE_MIN_GAIN_M
+        else None
+    )
     lift = np.array([0.0, 0.0, p.height_margin_m])
     low = np.asarray(scene.interior_min_m, dtype=float) + lift
     high = np.asarray(scene.interior_max_m, dtype=float) - lift
     closest = min(p.r_a_m + PLACE_MARGIN_M, 0.5 * (p.r_a_m + p.r_s_m))
     levels = tuple(dict.fromkeys((p.r_s_m, 0.5 * (p.r_a_m + p.r_s_m), closest)))
-    return FormationGuide(graph, low, high, p.step_s, GuidanceParams(place_clearances_m=levels))
+    return FormationGuide(
+        graph, low, high, p.step_s, GuidanceParams(place_clearances_m=levels), wide_graph=wide
+    )
+
+
+WIDE_ROUTE_MIN_GAIN_M = 0.2
+"""Routes are first searched halfway between r_a and r_s when that is at least this much wider
+than r_a, m (controllers/guidance.py: a route at r_a runs inside the MPC's barrier)."""
 
 
 PLACE_MARGIN_M = 0.1

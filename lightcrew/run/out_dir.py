@@ -28,6 +28,7 @@ from pathlib import Path
 from types import TracebackType
 
 from lightcrew.errors import InputError
+from lightcrew.run.signals import STOP
 
 FREE_SPACE_MARGIN = 1.5
 """Free space asked for, as a multiple of the estimated outputs (the estimate is rough)."""
@@ -101,36 +102,18 @@ def out_of_space_error(out_dir: Path, error: OSError, saved: str) -> OutputFolde
     )
 
 
-class RunFolder:
-    """The lock and staging folder of one run into ``out_dir`` (module doc). Use as a context
-    manager; :attr:`staging` is where outputs go, :meth:`commit` puts them in place."""
+class FolderLock:
+    """An exclusive, non-blocking lock on ``out_dir`` (``flock`` on ``.<name>.lock`` beside it):
+    a second holder fails at once with :class:`OutputFolderError`. Context manager."""
 
-    def __init__(self, out_dir: Path, *, overwrite: bool, expected_bytes: int = 0) -> None:
+    def __init__(self, out_dir: Path) -> None:
         self.out_dir = Path(out_dir)
-        self.overwrite = overwrite
-        self.expected_bytes = expected_bytes
-        parent = self.out_dir.absolute().parent
-        self._lock_path = parent / f".{self.out_dir.name}.lock"
-        self.staging = parent / f".{self.out_dir.name}.partial-{os.getpid()}"
-        self._lock_fd: int | None = None
-        self.committed = False
+        self.path = self.out_dir.absolute().parent / f".{self.out_dir.name}.lock"
+        self._fd: int | None = None
 
-    def __enter__(self) -> RunFolder:
-        check_output_folder(
-            self.out_dir, overwrite=self.overwrite, expected_bytes=self.expected_bytes
-        )
-        self._lock()
-        try:
-            for stale in self._lock_path.parent.glob(f".{self.out_dir.name}.partial-*"):
-                shutil.rmtree(stale, ignore_errors=True)  # a killed run's: we hold the lock
-            self.staging.mkdir()
-        except BaseException:
-            self._unlock()
-            raise
-        return self
-
-    def _lock(self) -> None:
-        fd = os.open(self._lock_path, os.O_CREAT | os.O_RDWR, 0o644)
+    def __enter__(self) -> FolderLock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -143,27 +126,59 @@ class RunFolder:
             ) from None
         os.ftruncate(fd, 0)
         os.write(fd, str(os.getpid()).encode())
-        self._lock_fd = fd
+        self._fd = fd
+        return self
 
-    def _unlock(self) -> None:
-        if self._lock_fd is None:
+    def __exit__(self, *exc_info: object) -> None:
+        if self._fd is None:
             return
         try:
-            self._lock_path.unlink(missing_ok=True)
+            self.path.unlink(missing_ok=True)
         finally:
-            os.close(self._lock_fd)
-            self._lock_fd = None
+            os.close(self._fd)
+            self._fd = None
+
+
+class RunFolder:
+    """The lock and staging folder of one run into ``out_dir`` (module doc). Use as a context
+    manager; :attr:`staging` is where outputs go, :meth:`commit` puts them in place."""
+
+    def __init__(self, out_dir: Path, *, overwrite: bool, expected_bytes: int = 0) -> None:
+        self.out_dir = Path(out_dir)
+        self.overwrite = overwrite
+        self.expected_bytes = expected_bytes
+        parent = self.out_dir.absolute().parent
+        self._lock = FolderLock(self.out_dir)
+        self.staging = parent / f".{self.out_dir.name}.partial-{os.getpid()}"
+        self.committed = False
+
+    def __enter__(self) -> RunFolder:
+        check_output_folder(
+            self.out_dir, overwrite=self.overwrite, expected_bytes=self.expected_bytes
+        )
+        self._lock.__enter__()
+        try:
+            parent = self._lock.path.parent
+            for pattern in (".partial-*", ".old-*"):  # a killed run's: we hold the lock
+                for stale in parent.glob(f".{self.out_dir.name}{pattern}"):
+                    shutil.rmtree(stale, ignore_errors=True)
+            self.staging.mkdir()
+        except BaseException:
+            self._lock.__exit__()
+            raise
+        return self
 
     def commit(self) -> Path:
         """Move the staging folder into place (replacing an earlier run whole); idempotent."""
         if self.committed:
             return self.out_dir
         aside = None
-        if self.out_dir.exists():
-            aside = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
-            os.rename(self.out_dir, aside)
-        os.rename(self.staging, self.out_dir)
-        self.committed = True
+        with STOP.shielded():  # a stop signal between the two renames would lose the folder
+            if self.out_dir.exists():
+                aside = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
+                os.rename(self.out_dir, aside)
+            os.rename(self.staging, self.out_dir)
+            self.committed = True
         if aside is not None:
             shutil.rmtree(aside, ignore_errors=True)
         return self.out_dir
@@ -182,10 +197,11 @@ class RunFolder:
             elif not self.committed:
                 shutil.rmtree(self.staging, ignore_errors=True)
         finally:
-            self._unlock()
+            self._lock.__exit__()
 
 
 __all__ = [
+    "FolderLock",
     "OutputFolderError",
     "RunFolder",
     "check_output_folder",

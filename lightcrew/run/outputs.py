@@ -12,7 +12,10 @@ each segment and its wall time is ``timing.lighting_s``.
 Also splits the wall-clock time: the MPC, the setpoint link, metrics, logging, rendering,
 encoding and Rerun are timed where they run; physics is ``mj_step``'s cost measured on a copy of
 the final state times the number of steps; flight control is the rest of the loop (the
-estimator, the flight controllers and the loop itself).
+estimator, the flight controllers and the loop itself). With the video rendered in worker
+processes (``VideoConfig.render_workers`` > 1) the rendering and encoding times are the
+workers' summed over processes, the loop's share is only the recording of the frame states, and
+the wait for the frames left after the flight counts in ``writing_s``.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from lightcrew.evaluation.gate_folder import flight_from_run_folder
 from lightcrew.evaluation.gate_mission import lighting_gate_for_mission
 from lightcrew.evaluation.lighting_run import score_run_lighting
 from lightcrew.evaluation.metrics_json import write_metrics
-from lightcrew.evaluation.plots import plot_costs, plot_trajectories
+from lightcrew.evaluation.plots import cost_series, plot_costs, plot_trajectories
 from lightcrew.evaluation.preflight_geometry import outline
 from lightcrew.run.results import (
     TASK_TIMING_KEYS,
@@ -57,6 +60,7 @@ if TYPE_CHECKING:
     from lightcrew.evaluation.rerun_log import RerunLog
     from lightcrew.evaluation.trajectory_log import TrajectoryLog
     from lightcrew.evaluation.video import RunVideo
+    from lightcrew.evaluation.video_workers import DeferredVideo
     from lightcrew.mission.loader import Mission
     from lightcrew.run.config import RunConfig
     from lightcrew.run.faults import RunEvent
@@ -104,7 +108,7 @@ class FlownRun:
     lighting_states: Mapping[int, Sequence[FrameState]]
     goal_distance_m: float
     timing: FlightTiming
-    video: RunVideo | None = None
+    video: RunVideo | DeferredVideo | None = None
     rerun: RerunLog | None = None
     safety_filter: Mapping[str, Any] | None = None
 
@@ -163,15 +167,27 @@ def _write_plots(run: FlownRun) -> list:
             outlines,
             title,
         ),
-        plot_costs(folder / "cost.png", run.tracking_cost, title, _plot_events(run.events)),
+        plot_costs(
+            folder / "cost.png",
+            {name: cost_series(frame) for name, frame in frames.items()},
+            title,
+            _plot_events(run.events),
+            [(s.t_start_s, f"→ {s.ooi}") for s in run.mission.segments[1:]],
+        ),
     ]
 
 
 def _plot_events(events: Sequence[RunEvent]) -> list[tuple[float, str]]:
     """(time s, label) of the injections and the crew's detections and reactions."""
-    shown = ("fault_", "lost_", "rejoined", "brake", "role_change", "emergency", "touchdown")
+    shown = ("fault_", "lost_", "avoiding_lost", "rejoined", "brake", "role_change", "emergency",
+             "touchdown")  # fmt: skip
     return [(e.t_s, f"{e.uav or 'world'}: {e.kind}") for e in events
             if e.kind.startswith(shown)]  # fmt: skip
+
+
+def _deferred(run: FlownRun) -> bool:
+    """True when the video was rendered in worker processes (its passes ran outside the loop)."""
+    return run.video is not None and hasattr(run.video, "record_s")
 
 
 def finish_outputs(run: FlownRun) -> RunResult:
@@ -180,9 +196,11 @@ def finish_outputs(run: FlownRun) -> RunResult:
     writing_started = time.perf_counter()
     outputs: list[str] = []
     video_timing: dict[str, float] = {}
+    drain_s = 0.0
     if run.video is not None:
         video = run.video
         video.close()
+        drain_s = getattr(video, "drain_s", 0.0)  # the worker backlog, after the flight
         outputs += [str(p.name) for p in (video.preview_path, video.overview_path) if p]
         video_timing = {
             "rendering_s": video.render_s,
@@ -215,10 +233,13 @@ def finish_outputs(run: FlownRun) -> RunResult:
         outputs += list(lit.outputs)
     physics_s = physics_step_s(run.model, run.data) * run.steps
     flight_timing = {**asdict(run.timing), "rerun_s": run.timing.rerun_s + rerun_close_s}
+    # Video in workers: the loop only recorded states (and encoded what came back).
+    deferred = _deferred(run)
+    in_loop = () if deferred else ("rendering_s", "encoding_s")
     in_tasks = sum(
         flight_timing[k] if k in flight_timing else video_timing.get(k, 0.0)
-        for k in (*TASK_TIMING_KEYS, "rendering_s", "encoding_s")
-    )
+        for k in (*TASK_TIMING_KEYS, *in_loop)
+    ) + (run.video.record_s if deferred else 0.0)
     # The scores without the images kept for the contact sheets (written above).
     scored = lit.results if lit is not None else ()
     scores = {r.segment_index: replace(r, images=None) for r in scored}
@@ -242,7 +263,7 @@ def finish_outputs(run: FlownRun) -> RunResult:
             frame_rule=lit.frame_rule,
         )
     origin_clearance_m = _origin_clearance(run)
-    writing_s = time.perf_counter() - writing_started
+    writing_s = time.perf_counter() - writing_started + drain_s
     timing = RunTiming(
         **flight_timing,
         **video_timing,

@@ -27,13 +27,11 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from lightcrew.controllers.light_dimmer import LightDimmer
 from lightcrew.controllers.mpc_state import mpc_state
@@ -54,6 +52,7 @@ from lightcrew.run.assembly import build_mpc, crew_names, fleet_specs
 from lightcrew.run.config import RunConfig
 from lightcrew.run.faults import FaultInjector, RunEvent
 from lightcrew.run.outputs import FlownRun, finish_outputs
+from lightcrew.run.progress import flight_bar, flight_postfix
 from lightcrew.run.results import TASK_TIMING_KEYS, FlightTiming, MpcSummary, RunResult
 from lightcrew.run.signals import STOP
 from lightcrew.sim.abort import RunAbortError, check_finite, check_fly_away
@@ -172,11 +171,16 @@ class MissionRun:
     def _open_outputs(self) -> None:
         config = self.config
         if config.video is not None:
-            from lightcrew.evaluation.video import RunVideo
+            from lightcrew.evaluation.video_workers import make_run_video
 
             geoms = [g for u in self.followers for g in u.geom_ids]
-            self.video = RunVideo(
-                self.model, self.leader.camera_id, geoms, config.video, config.out_dir
+            self.video = make_run_video(  # Rerun logs each frame at its tick: in this process
+                self.model,
+                self.leader.camera_id,
+                geoms,
+                config.video,
+                config.out_dir,
+                in_process=config.rerun,
             )
             self.sampler.metrics.video_frame_period_s = 1.0 / config.video.fps
         if config.rerun:
@@ -370,8 +374,11 @@ class MissionRun:
         ]
         positions = np.array([sim.data.xpos[u.body_id] for u in self.fleet.uavs])
         axis = optical_axis(sim.data, self.leader.camera_id)
-        pixels = video.capture(sim.data, overlay, positions.mean(0), math.atan2(axis[1], axis[0]))
-        self.sampler.metrics.add_frame(t, self.mission.path.segment_index_at(t), pixels)
+        index = self.mission.path.segment_index_at(t)
+        heading = math.atan2(axis[1], axis[0])
+        pixels = video.capture(sim.data, overlay, positions.mean(0), heading, t, index)
+        if pixels is not None:  # None: rendered in workers, counted in _finish
+            self.sampler.metrics.add_frame(t, index, pixels)
         if self.rerun is not None and video.last_frame is not None:
             self.rerun.log_frame(t, video.last_frame)
 
@@ -389,13 +396,7 @@ class MissionRun:
         status, reason = "completed", "expert path and hold flown"
         started_utc = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         wall_started = time.perf_counter()
-        progress = tqdm(
-            total=round(end_s, 1),
-            unit="sim s",
-            file=sys.stderr,
-            disable=not config.progress,
-            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}{postfix}]",
-        )
+        progress = flight_bar(end_s, enabled=config.progress)
         loop_started = time.perf_counter()
         try:
             self._open_outputs()
@@ -419,8 +420,11 @@ class MissionRun:
                 elapsed = time.perf_counter() - wall_started
                 progress.n = round(sim.time_s, 1)
                 progress.set_postfix_str(
-                    f"RTF {sim.time_s / max(elapsed, 1e-9):.2f}, OoI "
-                    f"{self.mission.path.ooi_at(sim.time_s)}",
+                    flight_postfix(
+                        sim.time_s / max(elapsed, 1e-9),
+                        self.mission.path.ooi_at(sim.time_s),
+                        self.video,
+                    ),
                     refresh=False,
                 )
                 progress.refresh()
@@ -442,8 +446,9 @@ class MissionRun:
                 )
         except RunAbortError as abort:
             status, reason = abort.status, abort.reason
-        except KeyboardInterrupt:
-            status, reason = "interrupted", f"Ctrl-C at t = {sim.time_s:.2f} s"
+        except KeyboardInterrupt:  # Ctrl-C without STOP installed, or a second stop signal
+            what = f"second {STOP.describe()}" if STOP.insisted else "Ctrl-C"
+            status, reason = "interrupted", f"{what} at t = {sim.time_s:.2f} s"
         finally:
             self.timing["loop_s"] = time.perf_counter() - loop_started
             progress.close()
@@ -469,6 +474,13 @@ class MissionRun:
     def _finish(self, status: str, reason: str, wall_s: float, started_utc: str) -> RunResult:
         """Hand what the flight left to :func:`finish_outputs`, which writes every output."""
         sim = self.sim
+        if self.video is not None:  # frames rendered in workers: the backlog, then the counts
+            interrupted = STOP.requested
+            finished = self.video.finish_frames(
+                stop=lambda: STOP.requested and not interrupted, progress=self.config.progress
+            )
+            for t, segment, pixels in finished:
+                self.sampler.metrics.add_frame(t, segment, pixels)
         flown = FlownRun(
             mission=self.mission,
             scene=self.scene,
@@ -499,7 +511,26 @@ class MissionRun:
                 None if self.safety is None else self.safety_log.summary(self.names.fleet)
             ),
         )
-        return finish_outputs(flown)
+        if not STOP.insisted:
+            try:
+                return finish_outputs(flown)
+            except KeyboardInterrupt:  # a second stop signal while writing
+                pass
+        with STOP.shielded():  # stopped at once (lightcrew.run.signals): the essentials only
+            return finish_outputs(essential_outputs_only(flown))
+
+
+def essential_outputs_only(flown: FlownRun) -> FlownRun:
+    """``flown`` cut to what keeps a stopped run's folder valid and fast to write (trajectory
+    tables, metrics.json marked ``interrupted``): no light scores, plots, videos or Rerun
+    recording (files of those already on disk are left, unlisted in metrics.json ``outputs``)."""
+    from dataclasses import replace
+
+    config = replace(flown.config, scoring=False, plots=False, video=None, rerun=False)
+    reason = f"{flown.exit_reason}; outputs cut to the essentials by a second stop signal"
+    return replace(
+        flown, config=config, exit_status="interrupted", exit_reason=reason, video=None, rerun=None
+    )
 
 
 def run_mission(

@@ -4,11 +4,16 @@ World frame ENU, origin at the floor centre. Room 6 m x 5 m x 4 m. The mosaic: 6
 18 mm on a 20 mm pitch (2 mm grout), 6 mm proud of the wall, one box geom per tile; a seeded set
 protrudes 1-3 mm further or is tilted 2-5 deg. The plaster panel is a mesh with <= 5 mm vertex
 spacing and a smooth bulge. The ground truth is written to ground_truth.json beside the scene.
+
+:class:`MosaicLayout` holds what may vary (seed, counts per defect kind and tilt axis, amounts);
+its defaults give the bundled scene byte for byte, other layouts are for tests and benchmarks
+(``build(tmp_path, MosaicLayout(seed=7, protruding=8, tilted=0, tilted_x=8, tilted_z=8))``).
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +36,33 @@ PLASTER_THICKNESS_M = 0.015
 PLASTER_SPACING_M = 0.005
 
 
+@dataclass(frozen=True)
+class MosaicLayout:
+    """What varies between generated mosaics. ``tilted`` tiles draw their axis at random from
+    ``tilt_axes``; ``tilted_x`` / ``tilted_z`` more tiles are tilted about that axis. Amounts are
+    drawn uniformly from ``protrusion_mm`` and ``tilt_deg`` (min, max). The defaults are the
+    bundled scene."""
+
+    seed: int = SEED
+    protruding: int = N_PROTRUDING
+    tilted: int = N_TILTED
+    tilted_x: int = 0
+    tilted_z: int = 0
+    protrusion_mm: tuple[float, float] = (1.0, 3.0)
+    tilt_deg: tuple[float, float] = (2.0, 5.0)
+    tilt_axes: tuple[str, ...] = ("x", "z")
+
+    def __post_init__(self) -> None:
+        counts = (self.protruding, self.tilted, self.tilted_x, self.tilted_z)
+        if min(counts) < 0 or sum(counts) > 600:
+            raise ValueError("defect counts must be >= 0 and at most 600 in all")
+        if not set(self.tilt_axes) <= {"x", "z"} or (self.tilted and not self.tilt_axes):
+            raise ValueError("tilt_axes must be a non-empty subset of ('x', 'z')")
+        for low, high in (self.protrusion_mm, self.tilt_deg):
+            if not 0 < low <= high:
+                raise ValueError("amount ranges need 0 < min <= max")
+
+
 def _palette(column: int, row: int, rng: np.random.Generator) -> np.ndarray:
     """A Byzantine-style pattern: gold ground, a blue-red medallion, slight per-tile variation."""
     u = (column + 0.5) / TILE_COLUMNS - 0.5
@@ -47,25 +79,33 @@ def _palette(column: int, row: int, rng: np.random.Generator) -> np.ndarray:
     return np.clip(base * rng.uniform(0.88, 1.12), 0, 1)
 
 
-def _defects(rng: np.random.Generator) -> dict[tuple[int, int], tuple[str, float, str]]:
+def _defects(
+    rng: np.random.Generator, layout: MosaicLayout
+) -> dict[tuple[int, int], tuple[str, float, str]]:
     """(column, row) -> (kind, amount, axis) for the seeded set of faulty tiles, away from edges."""
     cells = [(c, r) for c in range(2, TILE_COLUMNS - 2) for r in range(2, TILE_ROWS - 2)]
     defects: dict[tuple[int, int], tuple[str, float, str]] = {}
-    kinds = ["protrude"] * N_PROTRUDING + ["tilt"] * N_TILTED
+    kinds = (
+        ["protrude"] * layout.protruding
+        + ["tilt"] * layout.tilted
+        + ["tilt_x"] * layout.tilted_x
+        + ["tilt_z"] * layout.tilted_z
+    )
     for index in rng.permutation(len(cells)):
         if len(defects) == len(kinds):
             break
         cell = cells[int(index)]
         if any(abs(cell[0] - c) <= 1 and abs(cell[1] - r) <= 1 for c, r in defects):
             continue  # keep defects apart so that each has intact neighbours
-        if kinds[len(defects)] == "protrude":
-            defects[cell] = ("protrude", round(float(rng.uniform(1.0, 3.0)), 3), "")
+        kind = kinds[len(defects)]
+        if kind == "protrude":
+            defects[cell] = ("protrude", round(float(rng.uniform(*layout.protrusion_mm)), 3), "")
         else:
-            defects[cell] = (
-                "tilt",
-                round(float(rng.uniform(2.0, 5.0)), 3),
-                str(rng.choice(["x", "z"])),
-            )
+            amount = round(float(rng.uniform(*layout.tilt_deg)), 3)
+            axis = str(rng.choice(list(layout.tilt_axes))) if kind == "tilt" else kind[-1]
+            defects[cell] = ("tilt", amount, axis)
+    if len(defects) < len(kinds):
+        raise ValueError(f"{len(kinds)} defects do not fit apart on the mosaic")
     return defects
 
 
@@ -90,8 +130,10 @@ def _plaster_mesh(bulge: dict) -> Mesh:
     )
 
 
-def build(folder: Path) -> Path:
-    rng = np.random.default_rng(SEED)
+def build(folder: Path, layout: MosaicLayout | None = None) -> Path:
+    """Write the scene (scene.xml, meshes/, ground_truth.json) into ``folder``; returns the XML."""
+    layout = layout or MosaicLayout()
+    rng = np.random.default_rng(layout.seed)
     w = SceneWriter("mosaic_wall", folder, INTERIOR_MIN, INTERIOR_MAX, extent_m=5.0)
     w.material("floor_stone", [0.5, 0.48, 0.45, 1])
     w.material("wall_plaster", [0.8, 0.78, 0.72, 1])
@@ -148,7 +190,7 @@ def build(folder: Path) -> Path:
     )
 
     # The mosaic: one box geom per tile, set on a grout bed.
-    defects = _defects(rng)
+    defects = _defects(rng, layout)
     body = w.body("ooi_mosaic")
     width, height = TILE_COLUMNS * TILE_PITCH_M, TILE_ROWS * TILE_PITCH_M
     w.geom(
@@ -239,7 +281,7 @@ def build(folder: Path) -> Path:
     truth = {
         "description": "Ground truth of the mosaic_wall scene, world frame ENU, metres "
         "(generated by tools/generate_scenes.py).",
-        "seed": SEED,
+        "seed": layout.seed,
         "wall_plane_y_m": WALL_Y_M,
         "mosaic": {
             "body": "ooi_mosaic",

@@ -479,6 +479,11 @@ def generate_mission(church: Church, rng: np.random.Generator, scene_ref: str) -
         ]
     for t0, t1, ooi, technique, settle in segments:
         lux = 150.0 if ooi.kind in ("altar", "column", "screen") else 100.0
+        if technique == "side_light":
+            # Raking light shows relief, not colour: 50 lux, as the bundled side_light mission
+            # (at 10° grazing, from outside the camera's view, a light gives cos 80° = 0.17 of
+            # its frontal illuminance: 150 lux would need ~20 kcd).
+            lux = 50.0
         lines += [
             "[[segment]]",
             f"t_start_s = {t0:.1f}",
