@@ -118,9 +118,15 @@ def build_guide(mission: Mission, scene: SceneInfo, obstacle_map: ObstacleMap) -
     high = np.asarray(scene.interior_max_m, dtype=float) - lift
     closest = min(p.r_a_m + PLACE_MARGIN_M, 0.5 * (p.r_a_m + p.r_s_m))
     levels = tuple(dict.fromkeys((p.r_s_m, 0.5 * (p.r_a_m + p.r_s_m), closest)))
-    return FormationGuide(
-        graph, low, high, p.step_s, GuidanceParams(place_clearances_m=levels), wide_graph=wide
-    )
+    # Along a route the reference moves ahead at most at this share of v_max: a reference that
+    # runs away from a slow crew (v_max 0.6 m/s) pulled lights against a 1.6 m gate's bars.
+    speed = min(GuidanceParams.speed_m_s, ROUTE_SPEED_SHARE * p.v_max_m_s)
+    params = GuidanceParams(speed_m_s=speed, place_clearances_m=levels)
+    return FormationGuide(graph, low, high, p.step_s, params, wide_graph=wide)
+
+
+ROUTE_SPEED_SHARE = 0.8
+"""The route reference's speed as a share of the mission's v_max (1.2 m/s at the default 1.5)."""
 
 
 WIDE_ROUTE_MIN_GAIN_M = 0.2
