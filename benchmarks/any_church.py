@@ -32,7 +32,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools"))
 
-from machine_info import cpu_model  # noqa: E402
+from machine_info import cpu_model, write_json  # noqa: E402
 from scenegen.random_church import write_church  # noqa: E402
 
 
@@ -158,10 +158,7 @@ def main() -> int:
         print("  failed:", line)
     print(f"machine: {info}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.json.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(figures, indent=2) + "\n")
-        tmp.replace(args.json)
+        write_json(args.json, figures)
     return 0
 
 

@@ -222,12 +222,14 @@ def distance_clear_of_view_m(
     direction: np.ndarray,
     distance_m: np.ndarray,
     view: ViewClearance,
+    distance_max_m: np.ndarray | float,
     offset_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """The nearest distance ≥ ``distance_m`` along ``direction`` from ``target_m`` whose point
     clears the view pyramid (apex ``camera_m``, aimed at ``target_m``) by ``view.clearance_m``,
-    (N,) m; ``distance_m`` itself where it already does or where no distance along the ray does
-    (the MPC's barrier alone then decides). ``offset_m`` (N, 3): added to the place (height).
+    at most ``distance_max_m`` (never below ``distance_m``), (N,) m; ``distance_m`` itself where
+    it already clears or where no distance along the ray does (the MPC's barrier alone then
+    decides). ``offset_m`` (N, 3): added to the place (height).
 
     The pyramid's signed distance ``s(d) = max_i (b_i + d·a_i)`` is piecewise linear along the
     ray (``n_i`` the side normals, ``b_i = n_i·(o + offset − c)``, ``a_i = n_i·u``), so the
@@ -247,7 +249,8 @@ def distance_clear_of_view_m(
     with np.errstate(divide="ignore", invalid="ignore"):
         needed = np.where(a > 1e-9, (view.clearance_m - b) / a, np.inf)
     pushed = np.maximum(np.min(needed, axis=-1), d0)
-    return np.where(clear | ~np.isfinite(pushed), d0, pushed)
+    pushed = np.where(clear | ~np.isfinite(pushed), d0, pushed)
+    return np.minimum(pushed, np.maximum(d0, distance_max_m))
 
 
 def desired_light_positions_along(
@@ -284,6 +287,7 @@ def desired_light_positions_along(
     offset = np.zeros_like(direction)
     offset[:, 2] = np.where(elevation_rad == 0.0, height_offset_m, 0.0)
     if view is not None:
-        pushed = distance_clear_of_view_m(camera_m, ooi_target_m, direction, distance, view, offset)
-        distance = np.minimum(pushed, np.maximum(distance, distance_max_m))
+        distance = distance_clear_of_view_m(
+            camera_m, ooi_target_m, direction, distance, view, distance_max_m, offset
+        )
     return np.asarray(ooi_target_m) + distance[:, None] * direction + offset

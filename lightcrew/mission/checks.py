@@ -343,8 +343,9 @@ def _clear_of_view(
     to_light = lights_m - offset - target
     distance = np.linalg.norm(to_light, axis=-1)
     direction = to_light / np.maximum(distance, 1e-12)[:, None]
-    pushed = distance_clear_of_view_m(cameras_m, target, direction, distance, view, offset)
-    pushed = np.minimum(pushed, np.maximum(distance, segment.light_distance_max_m))
+    pushed = distance_clear_of_view_m(
+        cameras_m, target, direction, distance, view, segment.light_distance_max_m, offset
+    )
     return target + pushed[:, None] * direction + offset
 
 
