@@ -1,6 +1,7 @@
 """Churches nobody tuned for: generate K random interiors with missions and fly them.
 
     python benchmarks/any_church.py --churches 20 --seed 0 --json out/any_church.json
+    python benchmarks/any_church.py --churches 20 --cruise-m-s 1.5 --json out/fast.json
 
 Each church comes from tools/scenegen/random_church.py (nave and aisles of random size, column
 rows, a screen or a thin grille with an opening, galleries, chandeliers, OoIs on walls, columns,
@@ -33,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools"))
 
 from machine_info import cpu_model, write_json  # noqa: E402
-from scenegen.random_church import write_church  # noqa: E402
+from scenegen.random_church import CRUISE_SPEED_M_S, write_church  # noqa: E402
 
 
 def machine() -> dict[str, object]:
@@ -113,11 +114,20 @@ def main() -> int:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--keep", type=Path, default=None, help="keep churches and runs here")
     parser.add_argument("--timeout", type=float, default=1800.0, help="wall s per run")
+    parser.add_argument(
+        "--cruise-m-s",
+        type=float,
+        default=CRUISE_SPEED_M_S,
+        help=f"speed the missions' transits are timed at, m/s (default {CRUISE_SPEED_M_S})",
+    )
     args = parser.parse_args()
     started = time.perf_counter()
     info = machine()
     work = args.keep or Path(tempfile.mkdtemp(prefix="any_church-"))
-    missions = [write_church(work / "churches", args.seed, i) for i in range(args.churches)]
+    missions = [
+        write_church(work / "churches", args.seed, i, cruise_m_s=args.cruise_m_s)
+        for i in range(args.churches)
+    ]
     outs = [work / "runs" / m.parent.parent.name for m in missions]
     with ThreadPoolExecutor(args.workers) as pool:  # each run is its own process
         rows = list(
@@ -127,6 +137,7 @@ def main() -> int:
         row["mission"] = mission.parent.parent.name
     figures = summarise(rows, args.churches, time.perf_counter() - started)
     figures["seed"] = args.seed
+    figures["cruise_m_s"] = args.cruise_m_s
     figures["machine"] = info
     figures["per_run"] = [
         {

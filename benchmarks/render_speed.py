@@ -4,14 +4,23 @@
 
 One 640x480 frame of ``scenes/saint_nicholas`` as the camera UAV films it on the tour
 (``missions/tour.toml`` at ``--time-s``, the expert plan: camera on the path, key and fill
-spotlights at their formation positions aimed at the OoI, 2500 cd, both casting shadows; the
-light UAVs' stand-in hulls drawn), in the scoring scene (``ScoringScene``) at the video's
-shadow-map size (1024). Each renderer draws ``--frames`` frames after one warm-up frame (the
-first Filament frame builds its pipelines: reported apart as ``first_frame_ms``); a frame is
-``update_scene`` + ``render`` (the tone-mapped video frame for Filament). Also reports the
-photometric calibration of both renderers' linear readout
-(``lightcrew.evaluation.render_calibration``: five points; ``photometric_error_pct`` is the
-largest |error| of the five) and the machine (CPU, the Vulkan device Filament chose).
+spotlights at their formation positions aimed at the OoI, at the mission's intensity (the
+airframe's 5000 cd), both casting shadows; the light UAVs' stand-in hulls drawn), in the scoring
+scene (``ScoringScene``, which draws diffuse light only) at the video's shadow-map size (1024).
+Each renderer draws ``--frames`` frames after one warm-up frame (the first Filament frame builds
+its pipelines: reported apart as ``first_frame_ms``); a frame is ``update_scene`` + ``render``
+(the tone-mapped video frame for Filament).
+
+``scoring_frame_ms``: one light-scoring frame of the same state at the scoring size (320x240):
+every pass of ``ScoringScene.render_passes`` (full, full without drone shadows, each light
+alone, albedo, segmentation) with each renderer drawing the light, median of
+``--scoring-frames``.
+
+Also reports the photometric calibration of both renderers' linear readout
+(``lightcrew.evaluation.render_calibration``: five points at 5000 cd; ``photometric_error_pct``
+is the largest |error| of the five), one point in the field beyond the beam
+(``field_point``: 25 deg off axis, where Filament's spot ramp falls below ``cos^9``), and the
+machine (CPU, the Vulkan device Filament chose).
 
 ``--images DIR`` also writes the same frame from both renderers: ``render_<kind>_three_point.png``
 (this frame) and ``render_<kind>_raking.png`` (``mosaic_wall/missions/raking.toml``, the side
@@ -31,12 +40,16 @@ from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
-from machine_info import cpu_model  # benchmarks/machine_info.py, beside this script
+from machine_info import cpu_model, write_json  # benchmarks/machine_info.py, beside this
 
 import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco renders
 from lightcrew.evaluation.light_renders import ScoringScene
 from lightcrew.evaluation.lighting_frames import planned_frame_state, scoring_times
-from lightcrew.evaluation.render_calibration import calibrate
+from lightcrew.evaluation.render_calibration import (
+    CalibrationPoint,
+    calibrate,
+    off_axis_point,
+)
 from lightcrew.mission.loader import load_mission_and_scene
 from lightcrew.paths import scenes_dir
 from lightcrew.sim import render_filament
@@ -45,6 +58,13 @@ from lightcrew.sim.render import make_renderer
 TOUR = "saint_nicholas/missions/tour.toml"
 RAKING = "mosaic_wall/missions/raking.toml"
 VIDEO_SHADOW_SIZE = 1024
+SCORING_SIZE = (320, 240)
+FIELD_POINT = CalibrationPoint(
+    "25 deg off axis, frontal 1.0 m (beyond the beam)",
+    (-0.1, 0.0, 1.0),
+    (-0.1, 0.0, 0.0),
+    off_axis_point(np.array([-0.1, 0.0, 1.0]), np.array([-0.1, 0.0, 0.0]), 25.0),
+)
 
 
 def _cpu() -> str:
@@ -64,6 +84,21 @@ def _gpu() -> str:
         return out.stdout.strip() if out.returncode == 0 else ""
     except (OSError, subprocess.SubprocessError):
         return ""
+
+
+def _scoring_frame_ms(kind: str, t_s: float, frames: int) -> float:
+    """Median wall time of every scoring pass of the tour frame at ``t_s``, drawn by ``kind``,
+    ms."""
+    mission, scene, _ = load_mission_and_scene(scenes_dir() / TOUR)
+    state = planned_frame_state(mission, scene, t_s)
+    with ScoringScene(scene.path, *SCORING_SIZE, max_lights=len(state.lights), renderer=kind) as sc:
+        sc.render_passes(state.camera, state.lights, state.drones)  # warm-up
+        times = []
+        for _ in range(frames):
+            start = time.perf_counter()
+            sc.render_passes(state.camera, state.lights, state.drones)
+            times.append(1000.0 * (time.perf_counter() - start))
+    return round(statistics.median(times), 1)
 
 
 def _scene_for(relative: str, t_s: float | None, width: int, height: int, shadowsize: int):
@@ -122,6 +157,7 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--time-s", type=float, default=20.0, help="tour time of the frame")
     parser.add_argument("--images", type=Path, default=None, help="write PNGs of both here")
+    parser.add_argument("--scoring-frames", type=int, default=3)
     args = parser.parse_args()
 
     sc, state = _scene_for(TOUR, args.time_s, args.width, args.height, VIDEO_SHADOW_SIZE)
@@ -149,7 +185,12 @@ def main() -> None:
                 shots["filament"] = fr.render()
         written += _write_images(args.images, "raking", shots)
 
+    for kind in ("classic", "filament"):
+        results[kind]["scoring_frame_ms"] = _scoring_frame_ms(
+            kind, args.time_s, args.scoring_frames
+        )
     calibration = {kind: calibrate(kind) for kind in ("classic", "filament")}
+    field = {kind: calibrate(kind, points=(FIELD_POINT,))[0] for kind in calibration}
     results.update(
         {
             "photometric_error_pct": {
@@ -164,6 +205,12 @@ def main() -> None:
                 }
                 for i, c in enumerate(calibration["classic"])
             ],
+            "calibration_intensity_cd": calibration["classic"][0].intensity_cd,
+            "field_point": {
+                "label": FIELD_POINT.label,
+                "model_level": round(field["classic"].predicted, 4),
+                **{kind: round(r.error_pct, 2) for kind, r in field.items()},
+            },
             "filament_cone": vars(render_filament.filament_cone()),
             "width": args.width,
             "height": args.height,
@@ -181,8 +228,7 @@ def main() -> None:
             "images": written,
         }
     )
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(results, indent=2) + "\n")
+    write_json(args.json, results)
     print(json.dumps(results, indent=2))
 
 

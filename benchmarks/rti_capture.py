@@ -1,8 +1,16 @@
-"""Cost of an RTI capture of the mosaic wall: the dome's planned flight time, the render time
-(lights placed directly, no flight) and the fit, with what the capture measures.
+"""Cost of an RTI capture of the mosaic wall: the flown capture (a closed-loop run of an RTI
+mission: its flight time and its render, fit and scoring time), and the dome rendered with the
+lights placed directly (the planned flight time, the render time and the fit per model).
 
+    python benchmarks/rti_capture.py --json FILE --flown [--mission MISSION.toml]
     python benchmarks/rti_capture.py --json FILE [--width 480 --height 320]
         [--elevations 12,40 --azimuths 6] [--models lambert,ptm,hsh] [--layout-seed 7]
+
+``--flown`` flies ``--mission`` (default: scenes/mosaic_wall/missions/rti.toml; no video)
+with its light scores and reports, per RTI segment,
+the capture's time (segment start to the last frame), the sim time and wall time of the whole
+flight, the wall time of the light scoring (the RTI frames' render, fit and scores, with the
+segment's other scores), and what the capture measured (metrics.json's ``rti`` entry).
 
 For each OoI of ``scenes/mosaic_wall`` (and, with ``--layout-seed``, the mosaic of a freshly
 generated layout with 8 protruding tiles, 8 tilted about x and 8 about z) the light dome
@@ -39,7 +47,7 @@ from lightcrew.sim.scene import load_scene
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 
-from machine_info import cpu_model
+from machine_info import cpu_model, write_json
 from scenegen import mosaic_wall
 
 
@@ -91,6 +99,41 @@ def time_ooi(scene_path: Path, ooi_name: str, args: argparse.Namespace) -> dict[
     return entry
 
 
+def flown(args: argparse.Namespace) -> dict[str, object]:
+    from lightcrew.run.config import RunConfig
+    from lightcrew.run.runner import run_mission
+
+    with tempfile.TemporaryDirectory() as folder:
+        started = time.perf_counter()
+        config = RunConfig(out_dir=Path(folder), video=None, progress=False, plots=False)
+        result = run_mission(args.mission, config)
+        wall = time.perf_counter() - started
+        metrics = json.loads((Path(folder) / "metrics.json").read_text())
+    captures = []
+    for entry in metrics["lighting"]:
+        rti = entry.get("rti")
+        if rti is None:
+            continue
+        rti = {k: v for k, v in rti.items() if k != "outputs"}
+        captures.append({"segment": entry["segment"], "ooi": entry["ooi"], **rti})
+    return {
+        "mission": str(args.mission),
+        "exit_status": result.exit_status,
+        "sim_time_s": metrics["sim_time_s"],
+        "flight_wall_s": metrics["wall_time_s"],
+        "lighting_scoring_wall_s": metrics["timing"]["lighting_s"],
+        "run_wall_s": round(wall, 1),
+        "collisions": metrics["collisions"],
+        "fov_intrusion_s": metrics["fov_intrusion_s"],
+        "lighting_held": [
+            {"segment": h["segment"], "shot_lost": h["shot_lost"],
+             "lit_fraction": {r: v["lit_fraction"] for r, v in h["roles"].items()}}
+            for h in metrics["lighting_held"]
+        ],
+        "captures": captures,
+    }  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, required=True, help="write the results here")
@@ -110,8 +153,25 @@ def main() -> None:
     parser.add_argument("--models", type=lambda s: s.split(","), default=["lambert"])
     parser.add_argument("--oois", type=lambda s: s.split(","), default=["mosaic", "plaster"])
     parser.add_argument("--layout-seed", type=int, default=None)
+    parser.add_argument("--flown", action="store_true", help="fly --mission instead (above)")
+    parser.add_argument(
+        "--mission", type=Path, default=scenes_dir() / "mosaic_wall" / "missions" / "rti.toml"
+    )
     args = parser.parse_args()
     start = time.perf_counter()
+    if args.flown:
+        results: dict[str, object] = {
+            "flown": flown(args),
+            "wall_s": round(time.perf_counter() - start, 1),
+            "load_average": list(os.getloadavg()),
+            "machine": (
+                f"{cpu_model()}, {os.cpu_count()} cores, mujoco {version('mujoco')}, "
+                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}"
+            ),
+        }
+        write_json(args.json, json.loads(json.dumps(results, default=float)))
+        print(json.dumps(results, indent=2, default=float))
+        return
     entries = [time_ooi(scenes_dir() / "mosaic_wall" / "scene.xml", o, args) for o in args.oois]
     with tempfile.TemporaryDirectory() as folder:
         if args.layout_seed is not None:
@@ -131,8 +191,7 @@ def main() -> None:
         ),
     }
     results["settings"]["json"] = str(args.json)
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(results, indent=2, default=float) + "\n")
+    write_json(args.json, json.loads(json.dumps(results, default=float)))
     print(json.dumps(results, indent=2, default=float))
 
 

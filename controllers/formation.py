@@ -39,12 +39,15 @@ import numpy as np
 from lightcrew.controllers.view_pyramid import side_normals
 from lightcrew.photometry import distance_for_illuminance
 
-TECHNIQUES = ("three_point", "side_light")
+TECHNIQUES = ("three_point", "side_light", "rti")
 ROLES = ("key", "fill", "back", "side")
 
 _ROLE_ANGLE_DEG = {
     "three_point": {"key": -45.0, "fill": 45.0, "back": 180.0},
     "side_light": {"key": -90.0, "side": -90.0, "fill": 90.0, "back": 180.0},
+    # RTI: the one light flies its dome (controllers/light_dome.py); its formation place, on
+    # the camera's side as a raking light's, stands in before the dome and for the gate's roles.
+    "rti": {"key": -90.0, "side": -90.0, "fill": 90.0, "back": 180.0},
 }
 
 
@@ -88,7 +91,7 @@ def role_angle_rad(role: str, technique: str, geometry: FormationGeometry | None
         return math.pi
     scale = (
         geometry.three_point_angle_deg if technique == "three_point" else geometry.side_angle_deg
-    )
+    )  # side_light and rti
     return math.copysign(math.radians(scale), nominal)
 
 

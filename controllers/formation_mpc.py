@@ -408,7 +408,7 @@ class FormationMPC:
                     desired,
                     self._step_targets[1][-1],
                     time_s,
-                    repair=segment.technique != "side_light",
+                    repair=segment.technique == "three_point",
                 )
             solver.set("desired_position", desired)
             solver.set("camera_position", camera.positions_m)

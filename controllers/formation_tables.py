@@ -15,6 +15,7 @@ from lightcrew.controllers.formation import (
     role_angle_rad,
     role_illuminance_lux,
 )
+from lightcrew.controllers.light_dome import scheduled_index, scheduled_positions
 from lightcrew.controllers.plans import Plan
 from lightcrew.controllers.reference import MissionReference
 
@@ -22,7 +23,9 @@ from lightcrew.controllers.reference import MissionReference
 class FormationTables:
     """Role angle χ, elevation and illuminance per segment and follower, and each segment's
     OoI normal and light distance bounds, for ``roles`` flown along ``reference``; with
-    ``view``, each place is moved out along its bearing until it clears the camera's view."""
+    ``view``, each place is moved out along its bearing until it clears the camera's view. A
+    segment with a light schedule (an RTI dome, a multi-azimuth rake) gives its scheduled light
+    the schedule's place at each time instead (``light_dome.scheduled_positions``)."""
 
     def __init__(
         self,
@@ -51,7 +54,11 @@ class FormationTables:
         self._chi = np.zeros(shape)
         self._elevation = np.zeros(shape)
         self._lux = np.ones(shape)
+        self._schedules: dict[int, tuple[int, tuple]] = {}
         for i, s in enumerate(segments):
+            j = scheduled_index(s.technique, self.roles) if s.places else None
+            if j is not None:
+                self._schedules[i] = (j, s.places)
             for j, role in enumerate(roles):
                 self._chi[i, j] = role_angle_rad(role, s.technique, self.geometry)
                 if role == "back":
@@ -81,4 +88,9 @@ class FormationTables:
             self.geometry.light_height_offset_m,
             self.view,
         )
-        return positions.reshape(count, n, 3)
+        positions = positions.reshape(count, n, 3)
+        for i, (j, places) in self._schedules.items():  # a dome or rake: its timed places
+            at = segment == i
+            if j < count and at.any():
+                positions[j, at] = scheduled_positions(places, leader_plan.times_s[at])
+        return positions

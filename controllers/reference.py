@@ -21,11 +21,12 @@ class LightingSegment:
     t_end_s: float
     ooi_target_m: np.ndarray  # (3,) point the camera and lights aim at
     ooi_normal: np.ndarray  # (3,) outward unit surface normal at the target
-    technique: str = "three_point"  # "three_point" | "side_light"
+    technique: str = "three_point"  # "three_point" | "side_light" | "rti"
     target_lux: float = 300.0
     key_fill_ratio: float = 2.0
     light_distance_min_m: float = 1.5
     light_distance_max_m: float = 4.0
+    places: tuple = ()  # light_dome.DomePlace: a light schedule's timed places, if any
 
     def __post_init__(self) -> None:
         if self.technique not in TECHNIQUES:
@@ -95,7 +96,8 @@ def reference_from_mission(path, scene) -> MissionReference:
 
     Duck-typed on ``path.times_s``, ``path.positions_m``, ``path.segments`` (each with
     ``t_start_s, t_end_s, ooi, technique, target_lux, key_fill_ratio, light_distance_min_m,
-    light_distance_max_m``) and ``scene.ooi(name)`` (with ``target_m`` and ``normal``).
+    light_distance_max_m``, optionally ``light_places``) and ``scene.ooi(name)`` (with
+    ``target_m`` and ``normal``).
     """
     segments = []
     for s in path.segments:
@@ -111,6 +113,7 @@ def reference_from_mission(path, scene) -> MissionReference:
                 float(s.key_fill_ratio),
                 float(s.light_distance_min_m),
                 float(s.light_distance_max_m),
+                tuple(getattr(s, "light_places", ())),
             )
         )
     return MissionReference(

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from lightcrew.controllers.formation import role_angle_rad, role_illuminance_lux
+from lightcrew.controllers.light_dome import scheduled_index
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.evaluation.gate_types import (
     FaultSpan,
@@ -60,14 +61,16 @@ def gate_segments(mission: Mission, scene: SceneInfo) -> tuple[GateSegment, ...]
     count = len(mission.segments)
     for index, s in enumerate(mission.segments):
         ooi = scene.ooi(s.ooi)
+        scheduled = scheduled_index(s.technique, formation.followers) if s.light_places else None
         roles = tuple(
             RoleRequest(
                 role,
                 role_angle_rad(role, s.technique, formation.geometry),
                 role_illuminance_lux(role, s.target_lux, s.key_fill_ratio),
                 0.0 if role == "back" else formation.geometry.light_height_offset_m,
+                s.light_places if j == scheduled else (),
             )
-            for role in dict.fromkeys(formation.followers)
+            for j, role in enumerate(formation.followers)
         )
         end = s.t_end_s + (mission.hold_s if index == count - 1 else 0.0)
         out.append(

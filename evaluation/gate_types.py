@@ -98,6 +98,11 @@ class RoleRequest:
     angle_rad: float
     planned_lux: float
     height_offset_m: float = 0.0
+    places: tuple = ()
+    """A light schedule's timed places (``light_dome.DomePlace``; an RTI dome, a multi-azimuth
+    rake): the role is then held where the light's direction from the target is within the
+    angle tolerance of the schedule's place at each time and its distance within the distance
+    tolerance of that place's (not the role angle and the segment's bounds)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -17,6 +17,19 @@ Photometry as the airframe's spotlight: ``diffuse = intensity_cd / full_scale_lu
 ``attenuation = 0 0 1`` (inverse square), no specular (the score reads diffuse light). Light
 positions are refreshed with ``mj_camlight``: ``mj_kinematics`` alone leaves them stale.
 World frame ENU, metres; the camera looks along ``forward`` with the world z axis up.
+
+Renderer (``renderer="classic"|"filament"``, the seam of ``sim/render.py``): every pass comes
+out as linear levels ``albedo * E / full_scale_lux`` whichever renderer drew it, so the scores
+do not care. The classic renderer's frame is linear already (8 bits, clipped at 1). Filament
+draws the light passes (``full``, ``light_alone``) at the camera's exposure as a float read-back
+of the red channel (``render_linear``), coloured by the albedo pass's chromaticity (exact for the
+white scoring lights on diffuse surfaces: ``level_c = albedo_c * E / full_scale_lux``) plus the
+scene lights' ambient term, which Filament does not draw (``ambient * albedo``, unshadowed, as
+the classic renderer draws it), diffuse only (the scene spec carries ``DIFFUSE_ONLY_FIELD`` = 0,
+which mjrf reads). Albedo and segmentation are geometry, not light: a classic renderer beside
+the Filament one draws them, from the same MJCF ``rgba`` read as linear
+reflectance by both (``FilamentLook.linear_rgba``; textures are read as sRGB by Filament, so a
+textured surface's lux reads ``decode(t) / t`` off in Filament frames).
 """
 
 from __future__ import annotations
@@ -30,7 +43,8 @@ import numpy as np
 
 from lightcrew.evaluation.photometric_model import DEFAULT_EXPOSURE, Exposure, Spotlight
 from lightcrew.photometry import diffuse_from_candela
-from lightcrew.sim.render import make_renderer
+from lightcrew.sim.render import make_measuring_renderer, make_renderer
+from lightcrew.sim.render_filament import DIFFUSE_ONLY_FIELD
 
 REEXPOSE_BELOW = 100
 """A light-alone frame whose brightest channel is below this (of 255) is rendered again brighter."""
@@ -139,7 +153,9 @@ class ScoringScene:
 
     ``max_lights``: spotlights available (the classic renderer draws 8 lights in all, the scene's
     own included). ``shadowsize``: shadow-map texels per side (None keeps the scene's); raking
-    light needs fine shadow maps to draw millimetre relief. Use as a context manager.
+    light needs fine shadow maps to draw millimetre relief. ``renderer``: ``"classic"`` or
+    ``"filament"`` draws the light passes (module doc); RenderBackendError when it cannot start
+    (no fallback). Use as a context manager.
     """
 
     def __init__(
@@ -150,6 +166,7 @@ class ScoringScene:
         max_lights: int = 3,
         exposure: Exposure = DEFAULT_EXPOSURE,
         shadowsize: int | None = None,
+        renderer: str = "classic",
     ) -> None:
         spec = mujoco.MjSpec.from_file(str(scene_path))
         spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, width)
@@ -161,6 +178,11 @@ class ScoringScene:
         spec.visual.headlight.ambient = [0.0] * 3
         spec.visual.headlight.diffuse = [0.0] * 3
         spec.visual.headlight.specular = [0.0] * 3
+        # Diffuse light only (the score reads diffuse light): Filament draws MuJoCo's Phong
+        # specular unless the model says otherwise; the classic scoring lights have none.
+        if not any(n.name == DIFFUSE_ONLY_FIELD for n in spec.numerics):
+            field = spec.add_numeric()
+            field.name, field.size, field.data = DIFFUSE_ONLY_FIELD, 1, [0.0]
         scene_light_count = len(spec.lights)
         if max_lights < 1 or scene_light_count + max_lights > 8:
             raise ValueError(
@@ -224,8 +246,16 @@ class ScoringScene:
         self.drone_body_ids = np.array(bodies)
         self.mocap_ids = np.array([int(self.model.body_mocapid[b]) for b in bodies])
         self.drone_geom_ids = np.flatnonzero(np.isin(self.model.geom_bodyid, bodies))
-        self.renderer = make_renderer(self.model, width, height)
+        self.renderer = make_measuring_renderer(
+            self.model, width, height, renderer, exposure.full_scale_lux
+        )
+        """Draws the light passes (``full``, ``light_alone``)."""
+        self.geometry_renderer = (
+            self.renderer if renderer == "classic" else make_renderer(self.model, width, height)
+        )
+        """Draws the albedo and segmentation passes (the classic renderer)."""
         self._scene_light_active = self.model.light_active[self.scene_light_ids].copy()
+        self._albedo_levels: np.ndarray | None = None  # of the current pose (Filament's colour)
 
     def __enter__(self) -> ScoringScene:
         return self
@@ -235,6 +265,13 @@ class ScoringScene:
 
     def close(self) -> None:
         self.renderer.close()
+        if self.geometry_renderer is not self.renderer:
+            self.geometry_renderer.close()
+
+    @property
+    def renderer_kind(self) -> str:
+        """The renderer of the light passes: ``"classic"`` or ``"filament"``."""
+        return self.renderer.kind
 
     def body_geom_ids(self, body_name: str) -> np.ndarray:
         """Geoms of a body and of every body below it (e.g. an OoI's tiles), (K,) int."""
@@ -280,6 +317,7 @@ class ScoringScene:
                 d.mocap_pos[mocap] = HIDDEN_POSITION_M
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)
+        self._albedo_levels = None
 
     def _activate(self, spots: list[int], scene_lights: bool, albedo: bool = False) -> None:
         m = self.model
@@ -289,8 +327,33 @@ class ScoringScene:
         m.light_active[self.albedo_light_id] = albedo
 
     def _render(self) -> np.ndarray:
+        """The light pass as set up (lights active), (H, W, 3) uint8 linear levels * 255."""
+        if self.renderer_kind == "classic":
+            self.renderer.update_scene(self.data, camera=self.camera_id)
+            return self.renderer.render().copy()
+        return _to_uint8(self._render_levels())
+
+    def _render_levels(self) -> np.ndarray:
+        """The light pass as set up, linear levels (H, W, 3) float: the classic frame / 255, or
+        Filament's float red channel coloured by the albedo and the ambient term added (module
+        doc), unclipped."""
+        if self.renderer_kind == "classic":
+            return self._render() / 255.0
+        active = self.model.light_active.copy()
+        albedo = self._albedo()
+        self.model.light_active[:] = active
+        ambient = self.model.light_ambient[active.astype(bool)].sum(axis=0)
         self.renderer.update_scene(self.data, camera=self.camera_id)
-        return self.renderer.render().copy()
+        red = np.asarray(self.renderer.render_linear(), dtype=float)
+        has_red = albedo[..., 0] >= 0.5 / 255.0
+        chroma = np.where(has_red[..., None], albedo / np.maximum(albedo[..., :1], 1e-6), 0.0)
+        return red[..., None] * chroma + ambient * albedo
+
+    def _albedo(self) -> np.ndarray:
+        """Albedo levels of the current pose (H, W, 3) float, drawn once per pose."""
+        if self._albedo_levels is None:
+            self.render_albedo()
+        return self._albedo_levels
 
     def render_full(self, light_count: int, drone_shadows: bool = True) -> np.ndarray:
         """All ``light_count`` spotlights and the scene's lights, (H, W, 3) uint8."""
@@ -318,6 +381,10 @@ class ScoringScene:
         :data:`REEXPOSE_BELOW`) is rendered again at a gain that brings its brightest channel to
         :data:`REEXPOSED_PEAK` and divided back: the renderer is linear, and 8 bits alone would
         quantise a dim fill's 5/255 by ±10 %."""
+        if self.renderer_kind != "classic":  # a float read-back: no 8-bit floor to re-expose
+            self._activate([k], scene_lights=False)
+            levels = self._render_levels()
+            return _to_uint8(levels), levels
         image = self.render_light_alone(k)
         peak = int(image.max())
         if peak == 0 or peak >= REEXPOSE_BELOW:
@@ -328,16 +395,20 @@ class ScoringScene:
     def render_albedo(self) -> np.ndarray:
         """Surface albedo (pixel/255), (H, W, 3) uint8."""
         self._activate([], scene_lights=False, albedo=True)
-        return self._render()
+        self.geometry_renderer.update_scene(self.data, camera=self.camera_id)
+        image = self.geometry_renderer.render().copy()
+        self._albedo_levels = image / 255.0
+        return image
 
     def render_geom_ids(self) -> np.ndarray:
         """Geom id seen through each pixel, -1 for background and non-geom objects, (H, W)."""
-        self.renderer.enable_segmentation_rendering()
+        geometry = self.geometry_renderer
+        geometry.enable_segmentation_rendering()
         try:
-            self.renderer.update_scene(self.data, camera=self.camera_id)
-            seg = self.renderer.render()
+            geometry.update_scene(self.data, camera=self.camera_id)
+            seg = geometry.render()
         finally:
-            self.renderer.disable_segmentation_rendering()
+            geometry.disable_segmentation_rendering()
         return np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
 
     def render_passes(
@@ -368,3 +439,8 @@ class ScoringScene:
             geom_ids=self.render_geom_ids(),
             light_alone_levels=tuple(levels for _, levels in alone),
         )
+
+
+def _to_uint8(levels: np.ndarray) -> np.ndarray:
+    """Linear levels as an 8-bit frame (level * 255, rounded, clipped at 255)."""
+    return np.clip(np.rint(255.0 * levels), 0, 255).astype(np.uint8)

@@ -59,6 +59,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from lightcrew.controllers.light_dome import scheduled_positions
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.evaluation.gate_measures import (
     modelled_intensities_cd,
@@ -186,9 +187,18 @@ def _gate_segment(
         origin = target + np.array([0.0, 0.0, request.height_offset_m])
         distance = np.linalg.norm(position - origin, axis=-1)  # as the formation measures it
         error = wrap_rad(chi - request.angle_rad)
+        in_bounds = (distance >= low) & (distance <= high)
+        if request.places:  # a light schedule: the place due at each time (RoleRequest)
+            due = scheduled_positions(request.places, time[rows]) - target  # (W, 3)
+            here = position - target
+            distance = np.linalg.norm(here, axis=-1)
+            wanted = np.linalg.norm(due, axis=-1)[:, None]
+            cos = np.einsum("wlc,wc->wl", here, due) / np.maximum(distance * wanted, 1e-12)
+            error = np.arccos(np.clip(cos, -1.0, 1.0))
+            in_bounds = np.abs(distance - wanted) <= params.distance_tolerance * wanted
         ok = {
             "angle": np.abs(error) <= tolerance,
-            "distance": (distance >= low) & (distance <= high),
+            "distance": in_bounds,
             "clear": ~blocked,
             "illuminance": lux >= params.min_lux_share * request.planned_lux,
         }

@@ -139,6 +139,10 @@ class SegmentLighting(SegmentMeasures):
     quality: float = float("nan")
     sub_scores: dict[str, float] = field(default_factory=dict)
     images: FrameImages | None = field(default=None, repr=False)
+    schedule: dict[str, object] | None = None
+    """A light schedule's scores (:mod:`lightcrew.evaluation.rti_run`): under ``"rti"`` the
+    RTI fit's errors, relief and outputs, or under ``"relief_multi_azimuth"`` the rakes' fused
+    relief per defect kind and axis; None without a schedule."""
 
     @classmethod
     def scored(
@@ -204,4 +208,6 @@ class SegmentLighting(SegmentMeasures):
                     if score
                     else None
                 )
+        if self.schedule is not None:
+            out.update(self.schedule)
         return out

@@ -1,7 +1,9 @@
 """Light scoring inside a closed-loop run: pick the frames while flying, score them at the end.
 
 While the run flies, :class:`LightingSampler` says when a scoring frame of the current segment
-falls due (the frame rule of :func:`~lightcrew.evaluation.lighting_frames.scoring_times`) and
+falls due (the frame rule of :func:`~lightcrew.evaluation.lighting_frames.scoring_times`; a
+segment with a light schedule, an RTI dome or a multi-azimuth rake: the end of each place's
+hold, :func:`~lightcrew.controllers.light_dome.capture_times_s`) and
 keeps the :class:`~lightcrew.evaluation.lighting_frames.FrameState` taken then (cheap: no
 rendering during the flight). At the end, :func:`score_run_lighting` renders and scores each
 segment, writes one contact sheet per scored segment (``lighting/segment_<k>_<ooi>.png``) and
@@ -11,9 +13,10 @@ segment, writes one contact sheet per scored segment (``lighting/segment_<k>_<oo
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from lightcrew.controllers.light_dome import capture_times_s
 from lightcrew.evaluation.contact_sheet import write_contact_sheet
 from lightcrew.evaluation.lighting_frames import DEFAULT_SETTLE_S, FrameState, scoring_times
 from lightcrew.evaluation.lighting_plots import write_lighting_plot
@@ -30,7 +33,12 @@ class LightingSampler:
     def __init__(
         self, mission: Mission, frames: int = 1, settle_s: float = DEFAULT_SETTLE_S
     ) -> None:
-        self._due = [list(scoring_times(s, frames, settle_s)) for s in mission.segments]
+        self._due = [
+            list(capture_times_s(s.light_places))  # a dome or rake: a frame per place
+            if s.light_places
+            else list(scoring_times(s, frames, settle_s))
+            for s in mission.segments
+        ]
         self.states: dict[int, list[FrameState]] = {i: [] for i in range(len(self._due))}
 
     def due(self, segment_index: int, t_s: float) -> bool:
@@ -84,6 +92,17 @@ def score_run_lighting(
                 if segment_states
             )
     outputs: list[str] = []
+    scheduled = {i: s for i, s in states.items() if mission.segments[i].light_places and s}
+    if scheduled and results:  # RTI fits and fused rakes (lightcrew.evaluation.rti_run)
+        from lightcrew.evaluation.rti_run import score_schedules
+
+        extra, written = score_schedules(mission, scene, scheduled, out_dir, settings)
+        results = tuple(
+            replace(r, schedule=extra[r.segment_index]) if r.segment_index in extra else r
+            for r in results
+        )
+        outputs += written
+    entries = {r.segment_index: r.to_json() for r in results}
     if out_dir is not None:
         for r in results:
             sheet = out_dir / "lighting" / f"segment_{r.segment_index:02d}_{r.ooi}.png"
@@ -93,7 +112,7 @@ def score_run_lighting(
             outputs.append(str(plot.relative_to(out_dir)))
     return RunLighting(
         results=results,
-        entries={r.segment_index: r.to_json() for r in results},
+        entries=entries,
         dose_by_ooi=dose_by_ooi(list(results)),
         outputs=tuple(outputs),
         wall_s=time.perf_counter() - started,

@@ -40,6 +40,9 @@ QUALITY_WEIGHTS = {
         "drones": 0.2,
         "dose": 0.1,
     },
+    # RTI: its frames' exposure, drones and dose here; the fit's own scores (normal-map error,
+    # relief) are reported beside them (lightcrew.evaluation.rti_run), not weighted in.
+    "rti": {"exposure": 0.3, "drones": 0.4, "dose": 0.3},
 }
 """Weights of the sub-scores (each in [0, 1]) in the overall quality; missing ones renormalise."""
 
@@ -129,7 +132,7 @@ def sub_scores(segment: Segment, m: SegmentMeasures) -> dict[str, float]:
         errors = [a.error_deg for a in m.light_angles if a.role in ("key", "fill")]
         out["angle"] = _clip01(1.0 - float(np.mean(errors)) / 45.0) if errors else 0.0
         out["uniformity"] = _clip01(float(m.uniformity_u0) / 0.4)
-    else:
+    elif segment.technique == "side_light":
         band = float(m.grazing_in_band_pct)
         out["grazing"] = band / 100.0 if math.isfinite(band) else 0.0
         score = m.relief

@@ -37,6 +37,7 @@ from lightcrew.evaluation.lighting_scores import (
 from lightcrew.evaluation.photometric_model import DEFAULT_EXPOSURE, Exposure
 from lightcrew.evaluation.relief_scoring import frontal_light, score_relief
 from lightcrew.evaluation.relief_truth import load_relief_truth
+from lightcrew.evaluation.rti_run import rake_state
 from lightcrew.mission.loader import Mission
 from lightcrew.sim.scene import SceneInfo
 
@@ -57,7 +58,8 @@ __all__ = [  # the scorer, and what this module held before it was split (issue 
 @dataclass(frozen=True)
 class ScoringSettings:
     """Image sizes (pixels) of scoring frames and relief detail frames, the relief frames'
-    shadow-map size, and whether a frontal-light reference is scored for side-light segments."""
+    shadow-map size, whether a frontal-light reference is scored for side-light segments, and
+    the ``renderer`` that draws the light (``"classic"`` or ``"filament"``: ``sim/render.py``)."""
 
     width: int = 320
     height: int = 240
@@ -66,6 +68,7 @@ class ScoringSettings:
     relief_shadowsize: int = 8192
     frontal_reference: bool = True
     exposure: Exposure = DEFAULT_EXPOSURE
+    renderer: str = "classic"
 
 
 class LightScorer:
@@ -90,9 +93,10 @@ class LightScorer:
             self.settings.height,
             max_lights=lights,
             exposure=self.settings.exposure,
+            renderer=self.settings.renderer,
         )
         self._relief_scene: ScoringScene | None = None
-        self._lights = lights
+        self._lights = max(lights, *(len(s.light_places) for s in mission.segments))
 
     def __enter__(self) -> LightScorer:
         return self
@@ -116,6 +120,7 @@ class LightScorer:
                 max_lights=self._lights + 1,  # + the frontal reference light
                 exposure=s.exposure,
                 shadowsize=s.relief_shadowsize,
+                renderer=s.renderer,
             )
         return self._relief_scene
 
@@ -137,7 +142,7 @@ class LightScorer:
             relief_score, relief_frontal = score_relief(
                 self.relief_scene,
                 ooi,
-                states[len(states) // 2],
+                rake_state(self.mission, segment, states),  # a schedule: every rake, fused
                 truth,
                 frontal_reference=self.settings.frontal_reference,
             )

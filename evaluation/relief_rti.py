@@ -46,7 +46,8 @@ PEAK_IRRADIANCE = 0.9
 """Each frame's light is set so that the OoI's most lit pixel gets this share of full scale."""
 
 PROUD_ELEVATION_DEG = 15.0
-"""Frames lit from below this elevation (the dome's lowest ring) feed the proud-tile test."""
+"""Frames lit from below this elevation (the dome's lowest ring) feed the proud-tile test; a
+dome with no frame below it uses its frames within 3° of its lowest."""
 
 PROUD_MEAN_SHARE = 0.45
 """Least mean (over those frames) shadowed share of a tile's down-light fringe for it to count
@@ -188,7 +189,11 @@ def detect_tiles_rti(
         axis = np.array([_axis_name(v) for v in turn], dtype=object)
     sigma = 1.4826 * float(np.median(np.abs(deviation - np.median(deviation))))
     tilted = deviation > max(min_tilt_deg, float(np.median(deviation)) + 6.0 * sigma)
-    low = np.flatnonzero(render.elevation_rad < math.radians(proud_elevation_deg))
+    # The dome's lowest ring: below proud_elevation_deg, or within 3° of the lowest frame where
+    # the room allowed no lower ring (a flown dome keeps r_a off the wall).
+    lowest = float(np.min(render.elevation_rad)) if len(render.elevation_rad) else 0.0
+    cut = max(math.radians(proud_elevation_deg), lowest + math.radians(3.0))
+    low = np.flatnonzero(render.elevation_rad < cut)
     share = np.zeros(len(geoms))
     for j in low:
         frame = relief.RakeFrame(
@@ -261,12 +266,17 @@ def capture_and_score(
     model: str = "lambert",
     hold_s: float = 2.0,
     out_dir: Path | None = None,
+    camera: CameraPose | None = None,
 ) -> RtiResult:
-    """Capture ``ooi`` from ``positions_m`` with a camera square on at ``camera_distance_m``
-    (zoomed to fill the frame), fit ``model``, find and score relief (tiled OoIs with a truth),
-    and write the normal map, albedo and relit preview into ``out_dir`` when given."""
+    """Capture ``ooi`` from ``positions_m`` with ``camera`` (default: square on at
+    ``camera_distance_m``), zoomed to fill the frame, fit ``model``, find and score relief
+    (tiled OoIs with a truth), and write the normal map, albedo and relit preview into
+    ``out_dir`` when given."""
     normal = np.asarray(ooi.normal, dtype=float)
-    camera = CameraPose.looking_at(ooi.target_m + camera_distance_m * normal, ooi.target_m, 40.0)
+    if camera is None:
+        camera = CameraPose.looking_at(
+            ooi.target_m + camera_distance_m * normal, ooi.target_m, 40.0
+        )
     camera = detail_camera(sc, camera, ooi.body)
     render = render_capture(sc, camera, ooi, positions_m, like)
     fit = rti.fit_rti(render.capture, model)

@@ -1,16 +1,22 @@
 """Calibration of each renderer's linear readout against the photometric model, at five points.
 
 A white diffuse plane (albedo 1, no specular; 5 mm render grid, as the classic renderer lights
-per vertex) and one spotlight at five placements that vary distance, incidence and the angle off
-the spot's axis (:data:`CALIBRATION_POINTS`). For each, the light's intensity is chosen so that
-the model predicts a level near 0.5 at the measured point (clear of the classic renderer's 8-bit
-floor and of clipping), the renderer draws the plane (``render_linear``: ``albedo * E /
+per vertex) and one spotlight of the airframe's intensity (``DEFAULT_INTENSITY_CD``, 5000 cd;
+cutoff and exponent the airframe's) at five placements that vary distance, incidence and the
+angle off the spot's axis (:data:`CALIBRATION_POINTS`). For each, the camera's exposure is
+chosen as a photographer meters: its full scale is twice the illuminance the model predicts at
+the measured point, so the point reads a level near 0.5 (clear of the classic renderer's 8-bit
+floor and of clipping). The renderer draws the plane (``render_linear``: ``albedo * E /
 full_scale_lux``), and the error is the median of measured / predicted - 1 over the pixels within
 :data:`PATCH_RADIUS_M` of the point (the model evaluated per pixel on the ray-cast surface).
 
-The light is written as the fleet writes a spotlight (``diffuse = I / full_scale_lux``,
-``attenuation = 0 0 1``, ``cutoff``, ``exponent``), so both renderers read the same model.
-World frame ENU, metres; the plane is z = 0.
+The light is written as the fleet writes a spotlight: ``diffuse = I / full_scale_lux``,
+``attenuation = 0 0 1``, ``cutoff``, ``exponent``. The classic renderer has no exposure apart
+from that conversion, so its ``diffuse`` carries the point's full scale; the Filament renderer
+reads the light back in candela at the fleet's convention (``DEFAULT_FULL_SCALE_LUX``: diffuse
+16.67 for 5000 cd, as the airframe asset) and exposes its camera
+(:class:`~lightcrew.sim.render_filament.CameraExposure`) for the point's full scale. World frame
+ENU, metres; the plane is z = 0.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from lightcrew.evaluation.light_renders import CameraPose
 from lightcrew.photometry import (
     DEFAULT_CUTOFF_DEG,
     DEFAULT_EXPONENT,
-    DEFAULT_FULL_SCALE_LUX,
+    DEFAULT_INTENSITY_CD,
     diffuse_from_candela,
 )
 from lightcrew.sim.render import make_renderer
@@ -54,7 +60,7 @@ PATCH_RADIUS_M = 0.01
 """Pixels whose surface point lies within this of the calibration point are measured, m."""
 
 TARGET_LEVEL = 0.5
-"""Level the model predicts at the point (the light's intensity is chosen for it)."""
+"""Level the model predicts at the point (the camera's exposure is chosen for it)."""
 
 
 @dataclass(frozen=True)
@@ -68,7 +74,7 @@ class CalibrationPoint:
     point_m: tuple[float, float, float]
 
 
-def _off_axis_point(light_m: np.ndarray, aim_m: np.ndarray, angle_deg: float) -> tuple:
+def off_axis_point(light_m: np.ndarray, aim_m: np.ndarray, angle_deg: float) -> tuple:
     """Point on the plane (along +x from the aim) seen ``angle_deg`` off the light's axis."""
     axis = (aim_m - light_m) / np.linalg.norm(aim_m - light_m)
     for x in np.linspace(0.0, 0.45, 4501):
@@ -98,7 +104,7 @@ CALIBRATION_POINTS: tuple[CalibrationPoint, ...] = (
         "20 deg off axis, frontal 1.0 m",
         (-0.1, 0.0, 1.0),
         (-0.1, 0.0, 0.0),
-        _off_axis_point(np.array([-0.1, 0.0, 1.0]), np.array([-0.1, 0.0, 0.0]), 20.0),
+        off_axis_point(np.array([-0.1, 0.0, 1.0]), np.array([-0.1, 0.0, 0.0]), 20.0),
     ),
 )
 
@@ -107,11 +113,12 @@ CALIBRATION_POINTS: tuple[CalibrationPoint, ...] = (
 class CalibrationResult:
     """One point measured by one renderer: ``predicted`` and ``measured`` median levels and
     ``error_pct`` (median of measured / predicted - 1 over the patch, %); ``pixels`` in the
-    patch; ``intensity_cd`` used."""
+    patch; ``intensity_cd`` of the light and the camera's ``full_scale_lux`` (its exposure)."""
 
     renderer: str
     label: str
     intensity_cd: float
+    full_scale_lux: float
     predicted: float
     measured: float
     error_pct: float
@@ -126,12 +133,15 @@ def calibrate(
     kind: str,
     width: int = 320,
     height: int = 240,
+    intensity_cd: float = DEFAULT_INTENSITY_CD,
     cutoff_deg: float = DEFAULT_CUTOFF_DEG,
     exponent: float = DEFAULT_EXPONENT,
-    full_scale_lux: float = DEFAULT_FULL_SCALE_LUX,
     points: tuple[CalibrationPoint, ...] = CALIBRATION_POINTS,
 ) -> list[CalibrationResult]:
-    """Measure ``points`` with renderer ``kind`` (``classic`` or ``filament``)."""
+    """Measure ``points`` with renderer ``kind`` (``classic`` or ``filament``) and a spotlight of
+    ``intensity_cd`` candela (``cutoff_deg``, ``exponent``)."""
+    if not intensity_cd > 0:
+        raise ValueError(f"intensity_cd must be > 0, got {intensity_cd}")
     model = calibration_model(width, height)
     data = mujoco.MjData(model)
     light_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, "spot")
@@ -145,24 +155,28 @@ def calibrate(
     model.cam_fovy[camera_id] = camera.fovy_deg
     model.light_cutoff[light_id] = cutoff_deg
     model.light_exponent[light_id] = exponent
-    options = {"full_scale_lux": full_scale_lux} if kind == "filament" else {}
     results = []
-    with make_renderer(model, width, height, kind=kind, **options) as renderer:
+    with make_renderer(model, width, height, kind=kind) as renderer:
         mujoco.mj_kinematics(model, data)
         rays = pm.camera_ray_directions(camera.xmat, camera.fovy_deg, width, height)
         surface = pm.surface_points_through(model, data, camera.position_m, rays)
         for point in points:
-            probe = pm.Spotlight.aimed_at(
+            light = pm.Spotlight.aimed_at(
                 np.array(point.light_m), np.array(point.aim_m),
-                intensity_cd=1.0, cutoff_deg=cutoff_deg, exponent=exponent,
+                intensity_cd=intensity_cd, cutoff_deg=cutoff_deg, exponent=exponent,
             )  # fmt: skip
             at = np.array([point.point_m])
-            unit_lux = pm.unoccluded_illuminance_lux(probe, at, np.array([[0.0, 0.0, 1.0]]))[0]
-            intensity = TARGET_LEVEL * full_scale_lux / unit_lux
-            light = pm.Spotlight(probe.position_m, probe.direction, intensity, cutoff_deg, exponent)
+            point_lux = pm.unoccluded_illuminance_lux(light, at, np.array([[0.0, 0.0, 1.0]]))[0]
+            full_scale = float(point_lux / TARGET_LEVEL)
             model.light_pos[light_id] = light.position_m
             model.light_dir[light_id] = light.direction
-            model.light_diffuse[light_id] = diffuse_from_candela(intensity, full_scale_lux)
+            if kind == "filament":
+                from lightcrew.sim.render_filament import CameraExposure
+
+                model.light_diffuse[light_id] = diffuse_from_candela(intensity_cd)
+                renderer.set_exposure(CameraExposure.for_full_scale_lux(full_scale))
+            else:  # the classic renderer's exposure is the diffuse conversion itself
+                model.light_diffuse[light_id] = diffuse_from_candela(intensity_cd, full_scale)
             mujoco.mj_kinematics(model, data)
             mujoco.mj_camlight(model, data)
             renderer.update_scene(data, camera=camera_id)
@@ -173,13 +187,14 @@ def calibrate(
             lux = pm.unoccluded_illuminance_lux(
                 light, surface.points_m[near], surface.normals[near]
             )
-            predicted = lux / full_scale_lux  # albedo 1
+            predicted = lux / full_scale  # albedo 1
             ratio = measured[near] / predicted
             results.append(
                 CalibrationResult(
                     renderer=kind,
                     label=point.label,
-                    intensity_cd=float(intensity),
+                    intensity_cd=float(intensity_cd),
+                    full_scale_lux=full_scale,
                     predicted=float(np.median(predicted)),
                     measured=float(np.median(measured[near])),
                     error_pct=float(100.0 * (np.median(ratio) - 1.0)),
@@ -193,7 +208,8 @@ def main() -> None:
     for kind in ("classic", "filament"):
         for r in calibrate(kind):
             print(
-                f"{kind:9} {r.label:42} I={r.intensity_cd:8.1f} cd  model {r.predicted:.4f}  "
+                f"{kind:9} {r.label:42} I={r.intensity_cd:.0f} cd  full scale "
+                f"{r.full_scale_lux:7.0f} lx  model {r.predicted:.4f}  "
                 f"render {r.measured:.4f}  error {r.error_pct:+6.2f} %  ({r.pixels} px)"
             )
 

@@ -4,7 +4,8 @@ Modes: DISARMED (rotors off), HOLD (brake and hold position and heading), OFFBOA
 latest setpoint), LAND (descend at ``mpc_land_speed``, disarm on touchdown). Failsafe: in
 OFFBOARD, a setpoint stream older than ``com_of_loss_t`` switches to HOLD; still no stream after
 ``hold_then_land_s`` more, to LAND. The land detector (takeoff after a 0.1 m climb, touchdown when
-still for ``land_detect_s``) lives here too. Every change is a :class:`FlightEvent`.
+still for ``land_detect_s``) lives here too, and the emergency landing that the failure detector
+(:mod:`lightcrew.sim.failure_detector`) asks for. Every change is a :class:`FlightEvent`.
 
 The commander decides *what* to fly — the latest offboard setpoint, the hold position, the
 heading setpoint — and the position control (:mod:`lightcrew.sim.position_control`) flies it;
@@ -36,7 +37,8 @@ class Mode(enum.Enum):
 class FlightEvent:
     """Something the flight controller did.
 
-    ``kind`` is one of armed, disarmed, mode, failsafe, takeoff, landed; ``detail`` says more.
+    ``kind`` is one of armed, disarmed, mode, failsafe, failure, takeoff, landed; ``detail`` says
+    more.
     """
 
     time_s: float
@@ -174,6 +176,13 @@ class Commander:
         elif yaw_rate_rad_s is not None:
             self.yaw_setpoint_rad += yaw_rate_rad_s * dt
         return self.yaw_setpoint_rad
+
+    def emergency_land(self, s: UavState, reason: str) -> None:
+        """The failure detector found ``reason``: LAND from where the UAV is, now."""
+        self._event("failure", reason)
+        self._failsafe_since = None
+        self.hold_position = s.position_m
+        self._set_mode(Mode.LAND, "failure detected")
 
     def update_takeoff(self, s: UavState) -> bool:
         """Whether the UAV is in the air (the takeoff event once it has climbed 0.1 m)."""

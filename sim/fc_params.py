@@ -79,6 +79,15 @@ class FlightControllerParams:
     hold_then_land_s: float = 5.0  # hold this long without a stream, then land, s
     offboard_min_rate_hz: float = 2.0  # stream needed before offboard is accepted, Hz
     land_detect_s: float = 1.0  # no vertical motion this long in land mode: landed, disarm, s
+    # Failure detector (sim/failure_detector.py): land at once when the UAV cannot hold its
+    # attitude (PX4 FD_FAIL_R/FD_FAIL_P 60°, FD_FAIL_R_TTRI 0.3 s) or its altitude (ours: a rotor at
+    # its limit while sinking below the vertical velocity setpoint).
+    fd_enabled: bool = True
+    fd_fail_tilt_deg: float = 60.0  # deg
+    fd_fail_ttri_s: float = 0.3  # s
+    fd_sat_share: float = 0.98  # share of the rotor's thrust limit that counts as saturated
+    fd_sink_m_s: float = 0.3  # m/s below the vertical velocity setpoint
+    fd_sink_ttri_s: float = 0.5  # s
     # Gimbal (world-frame optical axis) rate limits and pitch range.
     gimbal_yaw_rate_max_rad_s: float = 1.5
     gimbal_pitch_rate_max_rad_s: float = 1.0
@@ -110,6 +119,10 @@ class FlightControllerParams:
             problems.append("mc_yaw_weight must be in (0, 1]")
         if self.com_of_loss_t <= 0 or self.offboard_min_rate_hz <= 0:
             problems.append("com_of_loss_t and offboard_min_rate_hz must be > 0")
+        if not 0 < self.fd_fail_tilt_deg < 180:
+            problems.append("fd_fail_tilt_deg must be in (0, 180)")
+        if not 0 < self.fd_sat_share <= 1:
+            problems.append("fd_sat_share must be in (0, 1]")
         if not self.gimbal_pitch_min_rad < self.gimbal_pitch_max_rad:
             problems.append("gimbal_pitch_min_rad must be smaller than gimbal_pitch_max_rad")
         if problems:

@@ -5,7 +5,9 @@ control, wired as PX4 wires its modules.
         the land detector; decides what to fly (the setpoint, the hold position, the heading)
     outer loop (position rate, 100 Hz), :mod:`lightcrew.sim.position_control`:
       position P → velocity PID → acceleration → thrust vector → attitude setpoint and
-      collective thrust; the hover-thrust estimate; the gimbal joints (:mod:`lightcrew.sim.gimbal`)
+      collective thrust; the hover-thrust estimate; the gimbal joints (:mod:`lightcrew.sim.gimbal`);
+      the failure detector (:mod:`lightcrew.sim.failure_detector`), which lands a UAV that cannot
+      hold its attitude or altitude
     inner loop (rate loop, 500 Hz), :mod:`lightcrew.sim.rate_control`:
       quaternion attitude P → body-rate PID → allocation → four rotor thrusts (compiled:
       :mod:`lightcrew.sim.rate_loop`, a named buffer layout shared with its C code)
@@ -18,10 +20,13 @@ setpoint link talk to; it holds the setpoints passed between the stages (PX4's u
 
 from __future__ import annotations
 
+import math
+
 from lightcrew.sim.airframe import Airframe
 from lightcrew.sim.attitude import Quat, quat_from_yaw, yaw_of
 from lightcrew.sim.commander import Commander, FlightEvent, Mode
 from lightcrew.sim.estimator import UavState
+from lightcrew.sim.failure_detector import FailureCheck, FailureDetector
 from lightcrew.sim.fc_params import FlightControllerParams
 from lightcrew.sim.gimbal import Gimbal
 from lightcrew.sim.position_control import PositionControl
@@ -61,6 +66,7 @@ class FlightController:
         self.position_control = PositionControl(airframe, p, outer_dt_s, name)
         self.rate_control = RateControl(airframe, p, inner_dt_s, name)
         self.commander = Commander(p)
+        self.failure_detector = FailureDetector(p)
         self.gimbal = Gimbal(
             p.gimbal_yaw_rate_max_rad_s,
             p.gimbal_pitch_rate_max_rad_s,
@@ -131,6 +137,7 @@ class FlightController:
         self.velocity_setpoint: tuple[float, float, float] | None = None
         """Latest velocity setpoint of the position loop (None when not controlled), m/s."""
         self._yaw_rate_ff = 0.0
+        self.failure_detector.reset()
 
     def reset(self, state: UavState, armed: bool = True) -> None:
         """Start from ``state``: integrators cleared, holding its position and heading if armed."""
@@ -232,6 +239,26 @@ class FlightController:
             return
         if self.params.mpc_use_hte and self.velocity_setpoint is not None:
             position.update_hover_thrust(s, commander.in_air)
+        if self.params.fd_enabled and commander.in_air:
+            self._detect_failure(s)
+
+    def _detect_failure(self, s: UavState) -> None:
+        """PX4's failure detector on this tick's attitude, the latest rotor commands and the
+        position loop's vertical velocity setpoint; a failure lands the UAV at once."""
+        _, qx, qy, _ = s.quaternion
+        rotors = self.command[:4]
+        top = max(range(4), key=rotors.__getitem__)
+        vsp = self.velocity_setpoint
+        check = FailureCheck(
+            tilt_rad=math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy)))),
+            rotor_share_max=rotors[top] / self.airframe.rotor_thrust_max_n,
+            rotor_index=top + 1,
+            sink_error_m_s=(vsp[2] - s.velocity_m_s[2]) if vsp is not None else 0.0,
+        )
+        failure = self.failure_detector.update(s.time_s, check)
+        if failure is not None:
+            self.commander.emergency_land(s, failure)
+            self.failure_detector.reset()
 
     def _fly(
         self,

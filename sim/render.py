@@ -13,7 +13,9 @@ or ``kind="filament"`` (MuJoCo's physically based renderer on Vulkan,
 (``update_scene(data, camera)``, ``render()`` -> (H, W, 3) uint8, segmentation, ``close``) and
 ``render_linear()`` -> (H, W) float32 linear level ``albedo * E / full_scale_lux`` of the red
 channel. A renderer that cannot start raises :class:`RenderBackendError` naming the packages to
-install; there is no silent fallback from one kind to the other.
+install; there is no silent fallback from one kind to the other. :func:`make_measuring_renderer`
+is the one the light scores use: its ``render_linear()`` reads ``albedo * E / full_scale_lux``
+for lights held in the photometric convention, whichever the kind.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ __all__ = [
     "ClassicRenderer",
     "FrameRenderer",
     "RenderBackendError",
+    "make_measuring_renderer",
     "make_renderer",
 ]
 
@@ -185,6 +188,29 @@ def make_renderer(
         return ClassicRenderer(mujoco.Renderer(model, height=height, width=width))
     except Exception as error:  # any GL failure: EGL device, driver, context
         raise _backend_error(f"{type(error).__name__}: {error}") from error
+
+
+def make_measuring_renderer(
+    model: mujoco.MjModel, width: int, height: int, kind: str, full_scale_lux: float
+) -> FrameRenderer:
+    """A renderer whose ``render_linear()`` reads ``albedo * E / full_scale_lux`` for lights the
+    model holds as ``diffuse = I / full_scale_lux`` (``lightcrew.photometry``): the classic
+    renderer as it is (that conversion is its exposure), or Filament reading the lights back in
+    candela at ``full_scale_lux`` with a camera exposed for the same full scale. (Diffuse only
+    needs the model to carry ``render_filament.DIFFUSE_ONLY_FIELD`` = 0: the caller's MJCF.)"""
+    if kind != "filament":
+        return make_renderer(model, width, height, kind=kind)
+    from lightcrew.sim.render_filament import CameraExposure
+
+    exposure = CameraExposure.for_full_scale_lux(full_scale_lux)
+    return make_renderer(
+        model,
+        width,
+        height,
+        kind="filament",
+        exposure=exposure,
+        full_scale_lux=full_scale_lux,
+    )
 
 
 def _check_offscreen_size(model: mujoco.MjModel, width: int, height: int) -> None:

@@ -72,6 +72,10 @@ FILAMENT_DEFAULT_EV100 = math.log2(16.0**2 * 125.0)
 """EV100 of Filament's default camera (f/16, 1/125 s, ISO 100), which mjrf leaves in place:
 measured, a white plane under E lux reads E / pi / (1.2 * 2^14.97) in the R32F read-back."""
 
+DIFFUSE_ONLY_FIELD = "filament.phong.specular_multiplier"
+"""MJCF ``<custom><numeric>`` that mjrf reads from the model: 0 draws no specular (diffuse only,
+as the photometric model and the classic scoring lights)."""
+
 LED_PANEL_BULB_RADIUS_M = 0.05
 """Radius of the light UAV's LED panel (~10 cm across): the penumbra of its shadows, m."""
 
@@ -291,31 +295,31 @@ _CONE_CACHE: dict[tuple[float, float], FilamentCone] = {}
 def filament_cone(
     cutoff_deg: float = DEFAULT_CUTOFF_DEG, exponent: float = DEFAULT_EXPONENT
 ) -> FilamentCone:
-    """The outer cone and softness that best draw the photometric model's ``cos^n(phi)``
-    (0 beyond ``cutoff_deg``) with Filament's falloff (:func:`filament_spot_factor`): least
-    squares weighted by where the light goes (intensity x solid angle, ``I(phi) sin(phi)``).
-    Filament's ramp is quadratic in cos: for the airframe's 45 deg / n = 9 spot this is outer
-    43 deg, softness 1, within 5.3 % in the beam (too bright by 2 % at 10 deg, 5 % at 20 deg)
-    and dark beyond 43 deg where the model still has 4-9 %."""
+    """The outer cone and softness with which Filament's falloff (:func:`filament_spot_factor`)
+    best draws the photometric model's ``cos^n(phi)`` (0 beyond ``cutoff_deg``): the smallest
+    worst relative error over the beam (the model >= 50 % of on axis, the IES beam angle), where
+    a lamp aimed at an OoI puts it. Filament's ramp is quadratic in cos and cannot follow
+    ``cos^n`` further out: for the airframe's 45 deg / n = 9 spot this is outer 41.2 deg,
+    softness 0.98, within 1.7 % over the beam (0-22 deg; +0.2 % at 20 deg), then darker than
+    the model: -6 % at 25 deg, -23 % at 30 deg, dark beyond 41 deg where the model has 1-5 %.
+    (A least-squares fit weighted by flux, outer 43 deg, was 5 % bright at 20 deg.)"""
     key = (round(float(cutoff_deg), 6), round(float(exponent), 6))
     if key in _CONE_CACHE:
         return _CONE_CACHE[key]
     if exponent <= 0.0:
         cone = FilamentCone(float(cutoff_deg), 0.0, 0.0, 0.0)
     else:
-        phi = np.radians(np.linspace(0.0, cutoff_deg, 181))
+        phi = np.radians(np.linspace(0.0, cutoff_deg, 451))
         model = np.cos(phi) ** exponent
-        weight = model * np.sin(phi) + 1e-3
-        outer = np.linspace(0.5 * cutoff_deg, min(89.0, 1.5 * cutoff_deg), 181)[:, None, None]
-        softness = np.linspace(0.0, 1.0, 101)[None, :, None]
+        beam, field = model >= 0.5, model >= 0.1
+        outer = np.linspace(0.5 * cutoff_deg, min(89.0, 1.5 * cutoff_deg), 401)[:, None, None]
+        softness = np.linspace(0.0, 1.0, 51)[None, :, None]
         cos_outer = np.cos(np.radians(outer))
         cos_inner = np.cos(np.radians(outer * (1.0 - softness)))
-        ramp = (np.cos(phi) - cos_outer) / np.maximum(cos_inner - cos_outer, 1e-4)
-        drawn = np.clip(ramp, 0.0, 1.0) ** 2
-        cost = np.sum(weight * (drawn - model) ** 2, axis=-1)
+        ramp = (np.cos(phi[beam]) - cos_outer) / np.maximum(cos_inner - cos_outer, 1e-4)
+        cost = np.max(np.abs(np.clip(ramp, 0.0, 1.0) ** 2 / model[beam] - 1.0), axis=-1)
         i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
-        best = drawn[i, j]
-        beam, field = model >= 0.5, model >= 0.1
+        best = filament_spot_factor(phi, float(outer[i, 0, 0]), float(softness[0, j, 0]))
         cone = FilamentCone(
             float(outer[i, 0, 0]),
             float(softness[0, j, 0]),
@@ -335,7 +339,18 @@ class FilamentLook:
     side; None: the model's ``visual/quality/shadowsize``), ``light_range_m`` (Filament's light
     range, m), ``msaa`` samples (1: off), ``linear_rgba``: read the MJCF ``rgba`` of materials and
     geoms as linear reflectance, as the classic renderer and the photometric model do (mjrf
-    decodes them as sRGB: a grey of 0.5 reflects 0.214; textures stay sRGB)."""
+    decodes them as sRGB: a grey of 0.5 reflects 0.214; textures stay sRGB).
+
+    Specular: mjrf turns MuJoCo's Phong ``specular`` (0.5 for a geom without a material) into a
+    PBR reflectance, which adds a colour-blind offset (+0.016 level under a light and camera
+    overhead: a 0.05 grey read 1.7x, a white 0.94x); a model carrying the MJCF field
+    ``<custom><numeric name="filament.phong.specular_multiplier" data="0"/>`` is drawn diffuse
+    only (read from the model itself, not from ``Scene.configure_from_model``; measured: then
+    linear in ``rgba`` within 1 %). The scoring scene adds it (:data:`DIFFUSE_ONLY_FIELD`).
+
+    Measuring is :meth:`FilamentRenderer.render_linear`, not an 8-bit frame: with linear tone
+    mapping, linear output (``filament.cg.output_color_space``) and no dithering, the RGB8 frame
+    read 2.0x the R32F level mid-range and 1.93x at 0.9 (measured), so it is no linear readout."""
 
     tone_mapper: str = "pbr_neutral"
     soft_shadows: bool = False

@@ -343,6 +343,8 @@ def test_gust_weak_motor_noise_and_solver_failure_end_safely_and_deterministical
         runs.append(run_mission(CI_SHORT, config, faults).metrics)
     for m in runs:
         assert m.exit_status == "cut_short" and m.flight.collisions == 0, m.exit_reason
+        # A 30 % weak rotor still holds altitude: the failure detector must not land it.
+        assert "fc_failure" not in _kinds(m, "key")
         assert m.faults.injected == 5
         assert {"brake", "map_changed", "fault_gust_end"} <= set(_kinds(m))
     same_a, same_b = (_positions(tmp_path / f, "leader") for f in ("a", "b"))
@@ -359,3 +361,27 @@ def test_follower_failure_mission_completes_and_records_the_detection(tmp_path) 
     assert m.flight.fov_intrusion_s == 0.0
     detected = [e for e in m.events if e.uav == "fill" and e.kind.startswith("lost_")]
     assert detected and 120.0 < detected[0].t_s <= 121.5 + 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("thrust_loss", [0.5, 0.7])
+def test_motor_loss_the_key_cannot_hold_is_detected_and_lands_the_crew_flies_on(
+    tmp_path, thrust_loss
+) -> None:
+    """A rotor that loses half (or 70 %) of its thrust: the key sinks with its plans, so only
+    the flight controller's failure detector can see it (rotor saturated, sinking below the
+    velocity setpoint); it lands, its contacts with the floor are touchdowns, nobody else
+    touches anything and the fill takes the key light."""
+    config = RunConfig(out_dir=tmp_path, progress=False, scoring=False, video=None, duration_s=20.0)
+    m = run_mission(CI_SHORT, config, [f"motor_loss:key@10,motor=2,thrust_loss={thrust_loss}"])
+    m = m.metrics
+    assert m.exit_status == "cut_short" and m.flight.collisions == 0, m.exit_reason
+    key = [e for e in m.events if e.uav == "key"]
+    kinds = [e.kind for e in key]
+    failure = next(e for e in key if e.kind == "fc_failure")
+    assert 10.0 < failure.t_s < 11.0 and "cannot hold altitude" in failure.detail
+    assert kinds.index("fc_failure") < kinds.index("touchdown")
+    assert "mpc_halted" in kinds and kinds.count("touchdown") == 1
+    assert any(e.kind == "role_change" and "fill → key" in e.detail for e in m.events)
+    leader = _positions(tmp_path, "leader")
+    assert leader.loc[leader.t_s > 12.0, "x_m"].diff().abs().sum() > 1.0  # still filming

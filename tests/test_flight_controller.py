@@ -12,6 +12,7 @@ import pytest
 from flight_helpers import Trace, first_time, go_offboard, last_time, make_sim
 
 from lightcrew.sim.estimator import EstimatorNoise
+from lightcrew.sim.fc_params import FlightControllerParams
 from lightcrew.sim.fleet import UavSpec
 from lightcrew.sim.flight_controller import Mode
 from lightcrew.sim.setpoints import (
@@ -145,9 +146,14 @@ def test_tilt_limit_holds_under_aggressive_commands() -> None:
 
 
 def test_rotor_saturation_does_not_wind_up_the_integrators() -> None:
-    """A downward 14 N and sideways 5 N load for 1.5 s needs more than the rotors give."""
+    """A downward 14 N and sideways 5 N load for 1.5 s needs more than the rotors give.
+
+    The failure detector is off: with it on, a UAV that cannot hold altitude for 0.5 s lands
+    (the next test); here the integrators' anti-windup is what is tested."""
     home = np.array([0.0, 0.0, 8.0])
-    sim = make_sim(UavSpec("uav", "camera", tuple(home)))
+    sim = make_sim(
+        UavSpec("uav", "camera", tuple(home)), fc_params=FlightControllerParams(fd_enabled=False)
+    )
     uav = sim.fleet.uav("uav")
     fc = sim.controller("uav")
     trace = Trace(sim, "uav")
@@ -174,6 +180,24 @@ def test_rotor_saturation_does_not_wind_up_the_integrators() -> None:
     assert trace.tilt_deg.max() < 35.0
     assert max(abs(v) for v in vertical_integral) <= 9.81
     assert last_time(trace.t, err > 0.1) - 2.5 < 8.0
+
+
+def test_an_overload_the_rotors_cannot_hold_is_a_failure_and_lands() -> None:
+    """The same load with the failure detector on: saturated and sinking for 0.5 s → LAND."""
+    sim = make_sim(UavSpec("uav", "camera", (0.0, 0.0, 8.0)))
+    uav = sim.fleet.uav("uav")
+    fc = sim.controller("uav")
+
+    def load(s):
+        on = 1.0 <= s.time_s < 2.5
+        s.data.xfrc_applied[uav.body_id, :3] = (5.0, 0.0, -14.0) if on else (0.0, 0.0, 0.0)
+
+    sim.every(sim.dt, load)
+    sim.run(3.0)
+    failures = [e for e in fc.events if e.kind == "failure"]
+    assert len(failures) == 1 and "cannot hold altitude" in failures[0].detail
+    assert 1.5 <= failures[0].time_s < 2.5
+    assert fc.mode is Mode.LAND
 
 
 def test_setpoint_stream_loss_holds_then_lands_softly() -> None:

@@ -469,8 +469,10 @@ def test_validator_warns_when_clipped_lights_miss_the_requested_lux(tmp_path: Pa
         write_mission(tmp_path, edited("light_distance_min_m = 1.5", "light_distance_min_m = 5.5"))
     )
     dimmer = [w for w in _lux_warnings(far) if w.startswith("segment[0]")]
+    # Judged where the gate judges the shot: the filming window's opening (t = 10 s, after the
+    # settle time) and the segment's end, not the way there.
     assert len(dimmer) == 2 and all(
-        "of 3 filming waypoints" in w
+        "of 2 filming waypoints" in w
         and "it will be dimmer" in w
         and "Fix: raise formation.intensity_cd to about" in w
         for w in dimmer

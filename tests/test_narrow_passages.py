@@ -149,8 +149,10 @@ def test_the_crew_passes_the_chapel_gate_at_1_5_m_s_under_noise(tmp_path: Path) 
     metrics = result.metrics
     assert result.completed
     assert metrics.flight.collisions == 0
-    assert metrics.flight.min_clearance_m >= 0.05  # hull to the scene (validate's hull margin)
-    assert metrics.flight.min_separation_m > 0.0  # hulls apart
+    # The documented hull margins (the safety filter's 0.1 m), and no episode below them.
+    assert metrics.flight.min_clearance_m >= 0.1
+    assert metrics.flight.min_separation_m >= 0.1
+    assert not [e for e in metrics.events if e.kind == "margin_undercut"]
     assert sum(metrics.safety_filter["setpoints_changed"].values()) > 0
     for uav in ("leader", "key", "fill"):  # all three went through the gate, one by one
         track = pd.read_parquet(tmp_path / "run" / "trajectories" / f"{uav}.parquet")

@@ -250,3 +250,227 @@ def test_cli_plan_writes_the_mission(room: Path, tmp_path: Path, capsys) -> None
     mission = load_mission(out)
     assert set(mission.oois) == {"statue", "painting"}
     assert all(s.duration_s >= 15.0 for s in mission.segments)
+
+
+# --------------------------------------------------------------------------- --from: repair
+
+EXPERT = """# An expert's mission in the plan room: the statue, then the painting.
+[mission]
+name = "room by hand"
+scene = "{scene}"
+hold_s = 5.0
+
+[formation]
+followers = ["key", "fill"]
+intensity_cd = 2500.0
+
+[limits]
+r_a_m = 1.0
+r_s_m = 2.0
+v_max_m_s = 1.5
+{path}
+[[segment]]
+t_start_s = 0.0
+t_end_s = {switch}
+ooi = "statue"
+technique = "three_point"
+target_lux = 150.0
+
+[[segment]]
+t_start_s = {switch}
+t_end_s = {end}
+ooi = "painting"
+technique = "three_point"
+target_lux = 50.0
+settle_s = 20.0
+"""
+
+
+def expert_mission(folder: Path, room: Path, name: str, waypoints, switch: float) -> Path:
+    """A hand-written mission in the room: ``waypoints`` [(t_s, (x, y, z) m, comment)]."""
+    path = "".join(
+        f"\n[[path]]\nt_s = {t:.1f}\nposition_m = {list(p)}  # {note}\n" for t, p, note in waypoints
+    )
+    text = EXPERT.format(scene=room.as_posix(), path=path, switch=switch, end=waypoints[-1][0])
+    file = folder / f"{name}.toml"
+    file.write_text(text)
+    return file
+
+
+STATUE_VIEW, PAINTING_VIEW = (-3.0, 0.0, 1.8), (0.0, 3.0, 2.5)
+
+
+def path_warnings(mission) -> list[str]:
+    """The validator's warnings about the leader's path (not the lights')."""
+    keys = ("inside", "within r_a_m", "passes through", "asks for", "opening", "window opens")
+    return [w for w in mission.warnings if w.startswith(("path[", "the leg", "segment")) and
+            any(k in w for k in keys) and "light position" not in w]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_repair_of_a_good_mission_changes_nothing(planned, tmp_path: Path, capsys) -> None:
+    from lightcrew.plan.repair import repair_mission
+    from lightcrew.plan.repair_text import format_diff, write_repaired
+
+    _, _, out, _ = planned
+    repair = repair_mission(out)
+    assert repair.changes == ()
+    assert "nothing to repair" in format_diff(repair)
+    again = out.with_name("again.toml")  # same folder: the scene path stays as written
+    write_repaired(repair, again)
+    assert again.read_text() == out.read_text()
+
+
+@pytest.mark.slow
+def test_repair_moves_a_waypoint_out_of_the_pillar(room: Path, tmp_path: Path, capsys) -> None:
+    from lightcrew.plan.repair import repair_mission
+    from lightcrew.plan.repair_text import write_repaired
+
+    bad = expert_mission(
+        tmp_path,
+        room,
+        "pillar",
+        [
+            (0.0, STATUE_VIEW, "statue"),
+            (20.0, STATUE_VIEW, "leave the statue"),
+            (35.0, (2.0, -1.0, 2.5), "inside the pillar"),
+            (55.0, PAINTING_VIEW, "painting"),
+            (90.0, PAINTING_VIEW, "leave the painting"),
+        ],
+        switch=35.0,
+    )
+    before = load_mission(bad)
+    assert any("path[2]" in w and "inside obstacle_pillar" in w for w in before.warnings)
+    repair = repair_mission(bad)
+    moved = [c for c in repair.changes if c.field.startswith("path[2] ->")]
+    assert len(moved) == 1 and "inside obstacle_pillar" in moved[0].why
+    from lightcrew.controllers.obstacle_map import ObstacleMap
+
+    obstacles = ObstacleMap.from_model(load_scene(room)[1])
+    k = repair.origin.index(2)
+    assert obstacles.signed_distance(repair.positions_m[k][None])[0] >= before.mpc.r_a_m
+    # nothing else of the expert's path moved
+    for k, origin in enumerate(repair.origin):
+        if origin is not None and origin != 2:
+            assert np.allclose(repair.positions_m[k], before.path.positions_m[origin])
+    out = tmp_path / "fixed" / "pillar.toml"  # another folder: the scene path is rewritten
+    mission = write_repaired(repair, out)
+    assert path_warnings(mission) == []
+    text = out.read_text()
+    assert "# repaired:" in text and "inside obstacle_pillar" in text
+    assert "# statue" in text  # the expert's own comments stay
+    assert cli.main(["validate", str(out)]) == 0
+    for a, b in itertools.pairwise(mission.segments):
+        assert a.t_end_s == b.t_start_s
+    assert mission.segments[-1].t_end_s == pytest.approx(float(mission.path.times_s[-1]))
+
+
+@pytest.mark.slow
+def test_repair_stretches_a_leg_the_crew_cannot_fly(room: Path, tmp_path: Path, capsys) -> None:
+    from lightcrew.plan.repair import repair_mission
+    from lightcrew.plan.repair_text import write_repaired
+
+    bad = expert_mission(
+        tmp_path,
+        room,
+        "rushed",
+        [
+            (0.0, STATUE_VIEW, "statue"),
+            (20.0, STATUE_VIEW, "leave the statue"),
+            (22.0, PAINTING_VIEW, "4.3 m in 2 s"),
+            (60.0, PAINTING_VIEW, "leave the painting"),
+        ],
+        switch=20.0,
+    )
+    before = load_mission(bad)
+    assert any("asks for" in w for w in before.warnings)
+    repair = repair_mission(bad)
+    mission = write_repaired(repair, tmp_path / "stretched.toml")
+    assert path_warnings(mission) == []
+    dt = np.diff(mission.path.times_s)
+    steps = np.diff(mission.path.positions_m, axis=0)
+    assert np.all(np.linalg.norm(steps[:, :2], axis=1) / dt <= mission.mpc.v_max_m_s + 1e-9)
+    stretch = float(mission.path.times_s[2]) - 22.0
+    assert stretch > 2.0  # the leg now takes its cruise time
+    # every later time moved with it: the hold at the painting is as long as the expert's
+    assert float(mission.path.times_s[3] - mission.path.times_s[2]) == pytest.approx(38.0)
+    assert mission.segments[1].t_end_s == pytest.approx(60.0 + stretch)
+    assert mission.segments[0].t_end_s == 20.0  # the switch was before the stretched leg
+    assert any(c.field.startswith("path[2] ->") and "asked" in c.why for c in repair.changes)
+    # the CLI prints the same diff and writes the same file
+    out = tmp_path / "cli.toml"
+    assert cli.main(["plan", "--from", str(bad), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "path[2] -> path[2]: t 22 s -> t " in printed and "warnings:" in printed
+    assert out.read_text() == (tmp_path / "stretched.toml").read_text()
+
+
+@pytest.mark.slow
+def test_repair_fixes_what_validate_refuses(room: Path, tmp_path: Path) -> None:
+    """A start inside the pillar and a waypoint above the vault (errors for the validator)
+    move into free space below the height margin; the repaired mission loads."""
+    from lightcrew.errors import MissionError
+    from lightcrew.plan.repair import repair_mission
+    from lightcrew.plan.repair_text import write_repaired
+
+    bad = expert_mission(
+        tmp_path,
+        room,
+        "outside",
+        [
+            (0.0, (2.0, -1.0, 2.0), "starts inside the pillar"),
+            (20.0, STATUE_VIEW, "statue"),
+            (35.0, (0.0, 0.0, 7.0), "above the vault"),
+            (55.0, PAINTING_VIEW, "painting"),
+            (90.0, PAINTING_VIEW, "leave the painting"),
+        ],
+        switch=35.0,
+    )
+    with pytest.raises(MissionError, match="outside the building"):
+        load_mission(bad)
+    repair = repair_mission(bad)
+    assert [c.field for c in repair.changes] == ["path[0] -> path[0]", "path[2] -> path[2]"]
+    assert "outside the interior box" in repair.changes[1].why
+    mission = write_repaired(repair, tmp_path / "inside.toml")
+    assert mission.path.positions_m[2][2] <= 5.0 - mission.mpc.height_margin_m + 1e-9
+    assert path_warnings(mission) == []
+
+
+def test_from_refuses_the_options_of_a_new_plan(tmp_path: Path, capsys) -> None:
+    argv = ["plan", "--from", str(tmp_path / "m.toml"), "--out", str(tmp_path / "o.toml")]
+    assert cli.main([*argv, "--oois", "statue"]) == 2
+    assert "--oois: does not apply with --from" in capsys.readouterr().err
+    assert cli.main(["plan", "--out", str(tmp_path / "o.toml")]) == 2
+    assert "no scene to plan in" in capsys.readouterr().err
+
+
+def documented_plan_commands() -> list[list[str]]:
+    """Every ``lightcrew plan ...`` command line in the README's and docs/missions.md's code
+    blocks (a ``$`` prompt and a trailing ``# comment`` stripped)."""
+    import shlex
+
+    root = Path(__file__).parents[1]
+    commands = []
+    for doc in (root / "README.md", root / "docs" / "missions.md"):
+        blocks = doc.read_text().split("```")[1::2]
+        for block in blocks:
+            for line in block.splitlines():
+                line = line.strip().removeprefix("$ ")
+                if line.startswith("lightcrew plan "):
+                    for part in line.split("&&"):
+                        words = shlex.split(part, comments=True)
+                        if words[:2] == ["lightcrew", "plan"]:
+                            commands.append(words[1:])
+    return commands
+
+
+def test_documented_plan_commands_parse() -> None:
+    """The README's and docs/missions.md's ``lightcrew plan`` examples are accepted by the
+    command line's parser (both ways: plan from objects, repair with --from)."""
+    commands = documented_plan_commands()
+    assert any("--from" in c for c in commands) and any("--from" not in c for c in commands)
+    parser = cli.build_parser()
+    for argv in commands:
+        args = parser.parse_args(argv)
+        assert args.command == "plan" and args.out.suffix == ".toml"
+        assert (args.repair_from is None) != (args.scene is None), argv

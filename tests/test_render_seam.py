@@ -10,7 +10,11 @@ import pytest
 
 import lightcrew  # noqa: F401 - sets MUJOCO_GL before mujoco renders
 from lightcrew.evaluation import photometric_model as pm
-from lightcrew.photometry import DEFAULT_FULL_SCALE_LUX, diffuse_from_candela
+from lightcrew.photometry import (
+    DEFAULT_FULL_SCALE_LUX,
+    DEFAULT_INTENSITY_CD,
+    diffuse_from_candela,
+)
 from lightcrew.sim import render, render_filament
 from lightcrew.sim.render_filament import CameraExposure
 
@@ -114,9 +118,18 @@ def test_auto_exposure_meters_the_ooi_to_the_target_level() -> None:
 
 def test_filament_cone_approximates_the_cos_n_spot() -> None:
     cone = render_filament.filament_cone(45.0, 9.0)
-    assert 40.0 < cone.outer_deg < 45.0 and cone.softness == pytest.approx(1.0)
-    assert cone.beam_error < 0.06  # within the half-intensity beam
+    assert 40.0 < cone.outer_deg < 45.0 and cone.softness > 0.9
     factor = render_filament.filament_spot_factor
+    # Over the half-intensity beam (cos^9 >= 0.5: within 22.2 deg) the cone is within 2 %...
+    phi = np.linspace(0.0, math.acos(0.5 ** (1 / 9)), 46)
+    drawn = factor(phi, cone.outer_deg, cone.softness)
+    assert np.max(np.abs(drawn / np.cos(phi) ** 9 - 1.0)) < 0.02
+    assert cone.beam_error < 0.02
+    # ...and darker than the model beyond it: Filament's ramp cannot follow cos^n out there.
+    assert (
+        float(factor(math.radians(30.0), cone.outer_deg, cone.softness))
+        < math.cos(math.radians(30.0)) ** 9 * 0.9
+    )
     assert float(factor(0.0, cone.outer_deg, cone.softness)) == pytest.approx(1.0)
     assert float(factor(math.radians(50.0), cone.outer_deg, cone.softness)) == 0.0
     # A spot without falloff is a hard cone.
@@ -169,12 +182,12 @@ def test_calibration_points_match_the_model() -> None:
     filament = calibrate("filament")
     assert len(classic) == len(filament) == 5
     for c, f in zip(classic, filament, strict=True):
-        assert abs(c.error_pct) < 2.0, c
-        if "off axis" in f.label:
-            # Filament has no cos^n falloff: its best cone is 5 % bright at 20 deg off axis.
-            assert 0.0 < f.error_pct < 7.0, f
-        else:
-            assert abs(f.error_pct) < 1.0, f
+        # The airframe's 5000 cd spot, the camera exposed for each point (issue 15: 5 %).
+        assert c.intensity_cd == f.intensity_cd == DEFAULT_INTENSITY_CD
+        assert c.full_scale_lux == pytest.approx(f.full_scale_lux)
+        assert c.predicted == pytest.approx(0.5, abs=0.01) and c.pixels >= 8
+        assert abs(c.error_pct) < 2.0, c  # measured within 0.3 %
+        assert abs(f.error_pct) < 2.0, f  # measured within 0.1 %
 
 
 @pytest.mark.render
@@ -218,3 +231,176 @@ def test_run_video_records_with_the_filament_renderer(tmp_path) -> None:
     assert video.last_frame is not None and video.last_frame.max() > 50
     assert (tmp_path / "preview.mp4").stat().st_size > 0
     assert (tmp_path / "overview.mp4").stat().st_size > 0
+
+
+# The same OoI as a scene file for the scoring scene (which adds its spotlights, hulls, camera).
+SCORING_XML = OOI_XML.replace(
+    """    <light name="spot" type="spot" pos="0 -2 1" dir="0 1 0" attenuation="0 0 1"
+           cutoff="45" exponent="9" ambient="0 0 0" specular="0 0 0" castshadow="true"/>
+""",
+    """    <light name="ambient" directional="true" pos="0 0 5" dir="0 0 -1" diffuse="0 0 0"
+           specular="0 0 0" ambient="0.2 0.2 0.2" castshadow="false"/>
+""",
+).replace(
+    '<material name="grey" rgba="0.5 0.5 0.5 1"', '<material name="grey" rgba="0.6 0.45 0.3 1"'
+)
+
+
+def _ooi_levels(kind: str, tmp_path, intensities_cd: tuple[float, ...]) -> list[dict]:
+    """Each intensity's spot (2 m in front of the OoI) in a scoring scene drawn by ``kind``:
+    the OoI mask, the OoI's lux from the light-alone levels over the albedo (as the light
+    scores read it) and its median ratio to the model's lux at each pixel's surface point, the
+    model's lux at the centre, and the full, light-alone and albedo passes."""
+    from lightcrew.evaluation import light_metrics as lm
+    from lightcrew.evaluation.light_renders import CameraPose, ScoringScene
+
+    path = tmp_path / "ooi.xml"
+    path.write_text(SCORING_XML)
+    camera = CameraPose.looking_at([0.4, -5.0, 1.2], [0.0, 0.0, 1.0], 30.0)
+    centre, normal = np.array([[0.0, -0.05, 1.0]]), np.array([[0.0, -1.0, 0.0]])
+    out = []
+    with ScoringScene(path, 160, 120, max_lights=1, renderer=kind) as sc:
+        assert sc.renderer_kind == kind
+        ooi = mujoco.mj_name2id(sc.model, mujoco.mjtObj.mjOBJ_GEOM, "ooi")
+        for intensity in intensities_cd:
+            spot = pm.Spotlight.aimed_at(
+                np.array([0.0, -2.05, 1.0]), np.array([0.0, 0.0, 1.0]), intensity_cd=intensity
+            )
+            passes = sc.render_passes(camera, (spot,))
+            mask = passes.geom_ids == ooi
+            albedo = lm.luma(passes.albedo)
+            lux = pm.lux_from_levels(lm.luma(passes.light_alone_levels[0]), albedo, sc.exposure)
+            rays = pm.camera_ray_directions(camera.xmat, camera.fovy_deg, sc.width, sc.height)
+            surface = pm.surface_points_through(sc.model, sc.data, camera.position_m, rays)
+            points = surface.points_m.reshape(*mask.shape, 3)[mask]
+            normals = surface.normals.reshape(*mask.shape, 3)[mask]
+            model_lux = pm.unoccluded_illuminance_lux(spot, points, normals)
+            out.append(
+                {
+                    "mask": mask,
+                    "full": passes.full,
+                    "light_alone": passes.light_alone[0],
+                    "albedo": passes.albedo,
+                    "lux": float(np.median(lux[mask])),
+                    "lux_over_model": float(np.median(lux[mask] / model_lux)),
+                    "centre_lux": float(pm.unoccluded_illuminance_lux(spot, centre, normal)[0]),
+                }
+            )
+    return out
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("kind", ["classic", "filament"])
+def test_scoring_scene_reads_the_models_lux_with_either_renderer(kind: str, tmp_path) -> None:
+    """The light scores' passes through the seam: a non-blank full frame of the OoI, and the
+    OoI's illuminance (light-alone levels over albedo, lux) ranks with the spot's intensity as
+    the photometric model says, at the model's value pixel by pixel (measured: classic -1.1 %,
+    Filament +0.7 %; the median over the OoI is ~9 % below the centre's value, off axis)."""
+    dim, bright = _ooi_levels(kind, tmp_path, (300.0, 600.0))  # 75 and 150 lux
+    mask = bright["mask"]
+    assert mask.sum() > 500
+    full = bright["full"]
+    assert full.dtype == np.uint8 and full.shape == (120, 160, 3)
+    assert full[mask].mean() > 3.0 * full[~mask].mean() + 5.0  # not blank: the OoI is lit
+    # Coloured like the albedo (the OoI is warm: red > green > blue) in both renderers.
+    red, green, blue = full[mask].reshape(-1, 3).mean(axis=0)
+    assert red > green > blue
+    assert bright["lux"] > dim["lux"] > 0
+    assert bright["lux"] / dim["lux"] == pytest.approx(2.0, rel=0.03)
+    assert bright["centre_lux"] == pytest.approx(150.0, rel=0.01)
+    for frame in (dim, bright):
+        assert frame["lux_over_model"] == pytest.approx(1.0, abs=0.03)
+
+
+@pytest.mark.render
+def test_filament_scoring_passes_add_the_scene_ambient_as_the_classic_renderer_does(
+    tmp_path,
+) -> None:
+    """Filament draws no ambient light: the scoring scene adds the scene light's ambient term
+    (``ambient * albedo``, the scene's 0.2), so the full frame minus the spot alone reads the
+    ambient on the OoI in both renderers."""
+    for kind in ("classic", "filament"):
+        (frame,) = _ooi_levels(kind, tmp_path, (600.0,))
+        mask = frame["mask"]
+        ambient = (frame["full"][mask].astype(float) - frame["light_alone"][mask]) / np.maximum(
+            frame["albedo"][mask].astype(float), 1.0
+        )
+        assert float(np.median(ambient[:, 0])) == pytest.approx(0.2, abs=0.02), kind
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_light_scores_with_filament_frames_match_the_classic_ones() -> None:
+    """ci_short's two segments scored at their planned frames by each renderer: the same OoI
+    pixels, and illuminance, key:fill and exposure within a few per cent (measured: Filament
+    +5.9 % and +5.2 % lux, each renderer within 3 % of the ray-cast model's mean on its side;
+    key:fill +0.6 % and -1.4 %; docs/lighting_scores.md)."""
+    from lightcrew.evaluation.lighting_frames import planned_frame_state, scoring_times
+    from lightcrew.evaluation.ooi_scores import LightScorer, ScoringSettings
+    from lightcrew.mission.loader import load_mission_and_scene
+    from lightcrew.paths import scenes_dir
+
+    mission, scene, _ = load_mission_and_scene(
+        scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
+    )
+    scores = {}
+    for kind in ("classic", "filament"):
+        with LightScorer(mission, scene, ScoringSettings(renderer=kind)) as scorer:
+            scores[kind] = [
+                scorer.score_segment(
+                    i, [planned_frame_state(mission, scene, float(scoring_times(seg)[0]))]
+                )
+                for i, seg in enumerate(mission.path.segments)
+            ]
+    for c, f in zip(scores["classic"], scores["filament"], strict=True):
+        assert c.ooi == f.ooi and c.ooi_in_frame_px == f.ooi_in_frame_px > 1000
+        assert f.illuminance_mean_lux == pytest.approx(c.illuminance_mean_lux, rel=0.08)
+        assert f.key_fill_ratio == pytest.approx(c.key_fill_ratio, rel=0.1)
+        assert f.exposure_mean == pytest.approx(c.exposure_mean, rel=0.1)
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_run_scores_the_light_with_the_filament_renderer(tmp_path) -> None:
+    """A closed-loop run with --renderer filament scores its light from Filament frames
+    (ci_short's first 16 s: the first scoring instant is 15.4 s)."""
+    import json
+
+    from lightcrew.paths import scenes_dir
+    from lightcrew.run.config import RunConfig
+    from lightcrew.run.runner import run_mission
+
+    mission = scenes_dir() / "saint_nicholas" / "missions" / "ci_short.toml"
+    config = RunConfig(
+        out_dir=tmp_path, video=None, progress=False, duration_s=16.0, renderer="filament"
+    )
+    run_mission(mission, config)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["lighting_scoring"]["renderer"] == "filament"
+    assert metrics["lighting_scoring"]["segments_scored"] == [0]
+    first = metrics["lighting"][0]
+    assert first["illuminance_mean_lux"] > 20.0 and first["ooi_in_frame_px"] > 500
+    assert (tmp_path / "lighting" / "segment_00_christ_statue.png").stat().st_size > 0
+
+
+def test_run_config_names_the_scoring_renderer() -> None:
+    from lightcrew.run.config import RunConfig
+
+    assert RunConfig(out_dir="x").renderer == "classic"
+    assert RunConfig(out_dir="x", renderer="filament").renderer == "filament"
+    with pytest.raises(ValueError, match="classic, filament"):
+        RunConfig(out_dir="x", renderer="vray")
+
+
+def test_a_filament_run_fails_before_flying_without_vulkan(monkeypatch: pytest.MonkeyPatch) -> None:
+    from lightcrew.run.runner import require_scoring_renderer
+
+    monkeypatch.setattr(render_filament.ctypes, "CDLL", _missing_library)
+    with pytest.raises(render.RenderBackendError, match="mesa-vulkan-drivers") as caught:
+        require_scoring_renderer("filament")
+    assert "--no-scoring" in str(caught.value)
+    require_scoring_renderer("classic")  # the classic renderer does not need Vulkan
+
+
+def _missing_library(name: str) -> None:
+    raise OSError(f"{name}: cannot open shared object file")

@@ -389,3 +389,127 @@ def test_multi_azimuth_raking_finds_the_tilts_one_rake_misses(tmp_path: Path) ->
     assert four["tilt_x"].recall >= 0.9 and four["tilt_z"].recall >= 0.9
     assert four["all"].true_positives > one["all"].true_positives
     assert four["protrude"].recall >= one["protrude"].recall
+
+
+def mission_on(scene_xml: Path, name: str):
+    """A bundled mosaic_wall mission loaded against another scene (a generated layout)."""
+    import tomllib
+
+    from lightcrew.mission.loader import load_mission_table
+
+    path = scenes_dir() / "mosaic_wall" / "missions" / name
+    table = tomllib.loads(path.read_text())
+    table["mission"]["scene"] = str(scene_xml)
+    return load_mission_table(table, path)
+
+
+FRESH_LAYOUTS = [
+    mosaic_wall.MosaicLayout(seed=3, protruding=8, tilted=0, tilted_x=8, tilted_z=8),
+    mosaic_wall.MosaicLayout(seed=5, protruding=6, tilted=0, tilted_x=10, tilted_z=8),
+]
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("layout", FRESH_LAYOUTS, ids=lambda lay: f"seed{lay.seed}")
+def test_multi_azimuth_raking_mission_on_fresh_layouts(tmp_path: Path, layout) -> None:
+    """raking.toml's multi-azimuth places (light_azimuths_deg, as the loader plans them for the
+    flight) on freshly generated mosaics: the fused rakes find every tilt with precision 1."""
+    from lightcrew.controllers.obstacle_map import ObstacleMap
+    from lightcrew.evaluation import relief_scoring
+    from lightcrew.evaluation.light_renders import ScoringScene
+    from lightcrew.evaluation.lighting_frames import planned_frame_state
+    from lightcrew.evaluation.photometric_model import Spotlight
+
+    mission, scene, model = mission_on(mosaic_wall.build(tmp_path / "scene", layout), "raking.toml")
+    segment = mission.segments[0]
+    places = [p for p in segment.light_places if p.frame]
+    assert len(places) == len(segment.light_azimuths_deg) >= 2
+    ooi = scene.ooi("mosaic")
+    state = planned_frame_state(
+        mission, scene, places[0].t_leave_s, obstacle_map=ObstacleMap.from_model(model)
+    )
+    side = state.lights[0]
+    lights = tuple(
+        Spotlight.aimed_at(
+            p.position_m, ooi.target_m, intensity_cd=side.intensity_cd,
+            cutoff_deg=side.cutoff_deg, exponent=side.exponent, role="side",
+        )
+        for p in places
+    )  # fmt: skip
+    truth = load_relief_truth(scene.path, ooi.body)
+    with ScoringScene(scene.path, 1280, 960, max_lights=len(lights), shadowsize=8192) as sc:
+        camera = relief_scoring.detail_camera(sc, state.camera, ooi.body)
+        frames = relief_scoring.relief_frames(sc, camera, lights, ooi)
+        fused = relief_scoring.score_relief_by_class(sc, frames, truth)
+    assert fused["all"].truth == layout.protruding + layout.tilted_x + layout.tilted_z
+    assert fused["all"].precision == 1.0, fused["all"]
+    for kind in ("tilt_x", "tilt_z"):
+        assert fused[kind].recall >= 0.9, (kind, fused[kind])
+    # Proud tiles of 1-1.2 mm stay the misses (docs/lighting_scores.md): 5-6 of seed 3's 8
+    # (1.0-1.5 mm), by the pixel phase of the camera; the issue's 0.9 is not held for them.
+    assert fused["protrude"].recall >= 0.6, fused["protrude"]
+
+
+@pytest.mark.slow  # ~30 s of CPU, 75 s wall under load (960x640, 13 frames)
+@pytest.mark.render
+@pytest.mark.parametrize("layout", FRESH_LAYOUTS[:1], ids=lambda lay: f"seed{lay.seed}")
+def test_rti_mission_dome_on_a_fresh_layout(tmp_path: Path, layout) -> None:
+    """rti.toml's flyable dome (planned places, lights placed there, the mission's camera) on a
+    freshly generated mosaic, at the flown run's resolution: every tilt with its axis, nothing
+    sound flagged. Proud tiles need the low light the chapel cannot give a flown light (its
+    lowest ring is 22°, r_a 0.55 m off the wall): found in part (docs/lighting_scores.md)."""
+    from lightcrew.evaluation.light_renders import CameraPose, ScoringScene
+    from lightcrew.evaluation.photometric_model import Spotlight
+    from lightcrew.evaluation.rti_run import RTI_SHADOWSIZE, RTI_SIZE
+
+    mission, scene, _ = mission_on(mosaic_wall.build(tmp_path / "scene", layout), "rti.toml")
+    segment = mission.segments[0]
+    places = [p for p in segment.light_places if p.frame]
+    positions = np.array([p.position_m for p in places])
+    ooi = scene.ooi("mosaic")
+    truth = load_relief_truth(scene.path, ooi.body)
+    camera = CameraPose.looking_at(
+        mission.path.position_at(places[0].t_arrive_s),
+        ooi.target_m,
+        mission.formation.fov_vertical_deg,
+    )
+    with ScoringScene(scene.path, *RTI_SIZE, max_lights=1, shadowsize=RTI_SHADOWSIZE) as sc:
+        like = Spotlight.aimed_at(
+            positions[0], ooi.target_m, intensity_cd=mission.formation.intensity_cd
+        )
+        result = relief_rti.capture_and_score(sc, ooi, truth, positions, like, camera=camera)
+    assert result.angular_error_tiles.median_deg < 0.5
+    assert result.relief["all"].precision == 1.0, result.relief["all"]
+    for kind in ("tilt_x", "tilt_z"):
+        assert result.relief[kind].recall >= 0.9, (kind, result.relief[kind])
+    assert result.relief["protrude"].recall >= 0.25, result.relief["protrude"]
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_rti_mission_flown_writes_its_maps_and_scores(tmp_path: Path) -> None:
+    """rti.toml flown in closed loop through the command line (no video): the light holds its
+    dome places (the lighting gate), one frame per place, the normal map, albedo and relit
+    preview written, and the fit scored against the scene's normals."""
+    from lightcrew.cli import main
+
+    out = tmp_path / "run"
+    mission = scenes_dir() / "mosaic_wall" / "missions" / "rti.toml"
+    assert main(["run", str(mission), "--no-video", "--quiet", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["collisions"] == 0 and metrics["fov_intrusion_s"] == 0.0
+    (held,) = metrics["lighting_held"]
+    assert not held["shot_lost"], held
+    (entry,) = metrics["lighting"]
+    capture = entry["rti"]
+    assert capture["frames"] == capture["places_planned"] == len(entry["times_s"]) >= 8
+    assert capture["light_offset_m"]["max"] < 0.5  # each frame's lamp near its place
+    assert capture["camera_drift_m"] < 0.05
+    assert capture["angular_error_tiles"]["median_deg"] < 0.5
+    assert capture["relief"]["all"]["precision"] == 1.0
+    for kind in ("tilt_x", "tilt_z"):
+        assert capture["relief"][kind]["recall"] >= 0.9, (kind, capture["relief"][kind])
+    for name in ("normals_png", "normals_npy", "albedo_png", "albedo_npy", "relit_mp4"):
+        assert (out / capture["outputs"][name]).stat().st_size > 1000, name
+    normals = np.load(out / capture["outputs"]["normals_npy"])
+    assert normals.shape[2] == 3 and np.nanmedian(normals[..., 1]) < -0.99  # facing -y

@@ -179,6 +179,19 @@ def _check_reachable(address: str) -> None:
         ) from None
 
 
+def _ray_authentication_error(address: str) -> InputError:
+    """The clear error for a Ray cluster that asks for a token this client lacks."""
+    return InputError(
+        None,
+        "--address",
+        f"the Ray cluster at {address!r} refused this client: it asks for an authentication "
+        "token, and this machine has none or another",
+        "run `ray get-auth-token` on the head node and put the token in ~/.ray/auth_token here "
+        "(or in a file that RAY_AUTH_TOKEN_PATH names), or drop --address to start Ray on this "
+        "machine",
+    )
+
+
 def _ray_outcomes(
     tasks: Sequence[RunTask], runs_dir: Path, workers: int, address: str | None, stop: StopRequest
 ) -> Iterator[TaskOutcome | None]:
@@ -195,8 +208,11 @@ def _ray_outcomes(
     if started_here:
         if address:
             _check_reachable(address)
+            refused = getattr(ray.exceptions, "AuthenticationError", ())  # Ray >= 2.5x
             try:
                 ray.init(address=address, log_to_driver=False)
+            except refused:
+                raise _ray_authentication_error(address) from None
             except (ConnectionError, RuntimeError, ValueError, TimeoutError) as error:
                 first_line = str(error).strip().splitlines()[0][:200] if str(error) else ""
                 raise InputError(

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from lightcrew.errors import InputError, MissionError
+from lightcrew.mission.limits import SPEC_FIELD_OPTIONS, out_of_range
 from lightcrew.mission.overrides import APPEND_FAULTS_KEY
 from lightcrew.mission.schema import TableReader, read_toml
 from lightcrew.paths import scenes_dir
@@ -30,8 +31,8 @@ RUN_KEYS = ("mission", "seed", "faults", "parameters", "overrides")
 NO_FAULTS = "none"
 """Built-in fault set: no faults (the mission's own ``[[fault]]`` list is emptied)."""
 MISSION_FAULTS = "mission"
-"""Built-in fault set: the mission's own ``[[fault]]`` list; ``mission+<set>`` adds a set to it."""
-"""Built-in fault set: the mission's own ``[[fault]]`` list, unchanged (the default)."""
+"""Built-in fault set: the mission's own ``[[fault]]`` list, unchanged (the default);
+``mission+<set>`` adds a set to it."""
 DEFAULT_PARAMETERS = "default"
 """Built-in parameter set: no overrides (the default)."""
 
@@ -227,10 +228,25 @@ def _video(batch: TableReader) -> VideoConfig | None:
         raise _error(batch, "video", "expected true, false or a table", "write video = true")
     reader = batch.subtable("video")
     reader.check_keys(VIDEO_KEYS)
+    for key in value:
+        _check_range(reader, key)
     try:
         return VideoConfig(**value)
     except (TypeError, ValueError) as error:
         raise _error(batch, "video", str(error), "see docs/batch.md, [batch] video") from None
+
+
+def _check_range(reader: TableReader, key: str) -> None:
+    """Refuse a number outside the range of the command-line option it stands for
+    (``lightcrew.mission.limits.SPEC_FIELD_OPTIONS``: ``width`` as ``--width``); other values
+    are left to the field's own check."""
+    value = reader.table.get(key)
+    flag = SPEC_FIELD_OPTIONS.get(key)
+    if flag is None or isinstance(value, bool) or not isinstance(value, int | float):
+        return
+    refused = out_of_range(flag, value, name=key)
+    if refused is not None:
+        raise _error(reader, key, *refused)
 
 
 def _settings(root: TableReader) -> tuple[str, RunSettings]:
@@ -239,6 +255,8 @@ def _settings(root: TableReader) -> tuple[str, RunSettings]:
     name = batch.string("name", default=root.file.stem)
     duration = batch.optional_number("duration_s", positive=True, unit="s")
     timeout = batch.optional_number("timeout_s", positive=True, unit="s")
+    for key in ("duration_s", "timeout_s"):
+        _check_range(batch, key)
     flags: dict[str, Any] = {"video": _video(batch)}
     for key, default in (("scoring", True), ("plots", False)):
         value = batch.table.get(key, default)

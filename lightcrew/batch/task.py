@@ -14,6 +14,7 @@ import os
 import shutil
 import time
 import traceback
+from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -50,9 +51,13 @@ def run_folder(runs_dir: Path, run_id: str) -> Path:
 
 
 def complete_metrics(folder: Path) -> dict[str, Any] | None:
-    """The run's metrics.json when present, parseable and complete (contract fields), else None."""
+    """The run's metrics.json when present, parseable and complete (contract fields), else None;
+    None too beside a failure.json (a run whose disk filled: its essentials are kept there, but
+    a resumed batch flies it again)."""
     from lightcrew.evaluation.metrics_json import read_metrics, validate
 
+    if (folder / FAILURE_FILE).exists():
+        return None
     try:
         metrics = read_metrics(folder / METRICS_FILE)
         validate(metrics)
@@ -61,7 +66,8 @@ def complete_metrics(folder: Path) -> dict[str, Any] | None:
     return metrics
 
 
-def _run_config(task: RunTask, out_dir: Path) -> RunConfig:
+def run_config(task: RunTask, out_dir: Path) -> RunConfig:
+    """The run settings of ``task`` with its outputs in ``out_dir``."""
     from lightcrew.run.config import RunConfig
 
     settings = task.settings
@@ -84,7 +90,7 @@ def fly(task: RunTask, out_dir: Path) -> RunResult:
     from lightcrew.run.runner import MissionRun
 
     mission, scene, model = load_mission_with_overrides(task.mission_path, task.overrides)
-    return MissionRun(mission, scene, model, _run_config(task, out_dir)).run()
+    return MissionRun(mission, scene, model, run_config(task, out_dir)).run()
 
 
 def _error_message(error: BaseException) -> str:
@@ -115,14 +121,19 @@ def run_task(task: RunTask, runs_dir: str | Path) -> TaskOutcome:
     try:
         result = fly(task, temporary)
     except Exception as error:  # recorded per run: one bad run must not stop the batch
+        from lightcrew.run.rescue import OutputsNotWrittenError
+
+        if isinstance(error, OutputsNotWrittenError):  # name the run's folder, not the staging
+            error = error.for_folder(final)
         message = _error_message(error)
-        temporary.mkdir(parents=True, exist_ok=True)
-        with open(temporary / FAILURE_FILE, "w", encoding="utf-8") as stream:
-            json.dump(
-                {"run_id": task.run_id, "error": message, "traceback": traceback.format_exc()},
-                stream,
-                indent=2,
-            )
+        with suppress(OSError):  # a full disk: the message still reaches the batch's table
+            temporary.mkdir(parents=True, exist_ok=True)
+            with open(temporary / FAILURE_FILE, "w", encoding="utf-8") as stream:
+                json.dump(
+                    {"run_id": task.run_id, "error": message, "traceback": traceback.format_exc()},
+                    stream,
+                    indent=2,
+                )
         _publish(temporary, final)
         return TaskOutcome(task.run_id, FAILED, message, None, time.perf_counter() - started)
     if result.exit_status == "interrupted":  # Ctrl-C reached the worker: not a result

@@ -15,9 +15,13 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from lightcrew.commands import input_path
 from lightcrew.commands.run import output_path
+
+if TYPE_CHECKING:
+    from lightcrew.batch.spec import BatchSpec
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -77,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
             f"must be in 1..64, got {args.workers}",
             f"use --workers {os.cpu_count() or 1} here, or leave it out for the CPU count",
         )
+    _check_space(spec, args.out, args.only)
     workers = args.workers or os.cpu_count() or 1
     try:
         result = run_batch(
@@ -101,6 +106,36 @@ def run(args: argparse.Namespace) -> int:
     print(f"results: {args.out / 'results.parquet'}, summary: {args.out / 'summary.json'}")
     _write_report(args.out)
     return 1 if summary.get("failed") else 0
+
+
+def _check_space(spec: BatchSpec, out: Path, only: list[str]) -> None:
+    """Refuse an ``--out`` without room for the runs still to fly (exit status 2), before any
+    flies: each run's outputs estimated from its mission and settings
+    (``lightcrew.run.output_size``; the mission as its file gives it, without the run's
+    overrides). A mission that does not load is left to its runs, which fail naming it."""
+    from lightcrew.batch.runner import RUNS_FOLDER
+    from lightcrew.batch.task import complete_metrics, run_config, run_folder
+    from lightcrew.errors import LightcrewError
+    from lightcrew.mission.loader import Mission, load_mission
+    from lightcrew.run.out_dir import check_free_space
+    from lightcrew.run.output_size import NOTHING, estimate_outputs
+
+    tasks = [spec.task(run_id) for run_id in only] if only else list(spec.tasks)
+    missions: dict[str, Mission | None] = {}
+    total = NOTHING
+    for task in tasks:
+        folder = run_folder(out / RUNS_FOLDER, task.run_id)
+        if complete_metrics(folder) is not None:  # finished: skipped on resume
+            continue
+        if task.mission_path not in missions:
+            try:
+                missions[task.mission_path] = load_mission(task.mission_path)
+            except LightcrewError:
+                missions[task.mission_path] = None
+        mission = missions[task.mission_path]
+        if mission is not None:
+            total = total + estimate_outputs(run_config(task, folder), mission)
+    check_free_space(out, total.total_bytes, total.describe())
 
 
 def _stopped(out: Path) -> int:

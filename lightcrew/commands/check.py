@@ -189,8 +189,7 @@ def run(args: argparse.Namespace) -> int:
     # must not cost the first one's flight and leave no summary.
     from lightcrew.mission.overrides import load_mission_with_faults
 
-    for mission in missions:
-        load_mission_with_faults(mission, args.fault)
+    loaded = {mission: load_mission_with_faults(mission, args.fault)[0] for mission in missions}
     jobs = []
     for mission in missions:
         for seed in range(args.seeds):
@@ -208,6 +207,11 @@ def run(args: argparse.Namespace) -> int:
             jobs.append((mission, seed, config))
     for _, _, config in jobs:
         _refuse_foreign_folder(config.out_dir)
+    from lightcrew.run.out_dir import check_free_space
+    from lightcrew.run.output_size import NOTHING, estimate_outputs
+
+    expected = sum((estimate_outputs(c, loaded[m]) for m, _, c in jobs), NOTHING)
+    check_free_space(args.out, expected.total_bytes, expected.describe())  # before any flies
     from lightcrew.run.signals import EXIT_CODES, STOP
 
     # One check at a time into --out; each run's folder is its own transaction (_fly).
@@ -306,9 +310,13 @@ def _fly(mission: Path, config, faults: list[str]) -> RunMetrics:
     from dataclasses import replace
 
     from lightcrew.run.out_dir import RunFolder
+    from lightcrew.run.rescue import OutputsNotWrittenError
     from lightcrew.run.runner import run_mission
 
     with RunFolder(config.out_dir, overwrite=True) as folder:
-        metrics = run_mission(mission, replace(config, out_dir=folder.staging), faults).metrics
+        try:
+            metrics = run_mission(mission, replace(config, out_dir=folder.staging), faults).metrics
+        except OutputsNotWrittenError as error:  # a full disk: the essentials saved elsewhere
+            raise error.for_folder(config.out_dir) from None
         folder.commit()
     return metrics

@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import errno
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from lightcrew.commands import input_path
 from lightcrew.errors import InputError
+
+if TYPE_CHECKING:
+    from lightcrew.run.config import RunConfig
+    from lightcrew.run.out_dir import RunFolder
+    from lightcrew.run.results import RunResult
 
 EXIT_CODES = {"completed": 0, "cut_short": 0, "interrupted": 130}
 """Process exit status per run exit status; any abort (collision, nan, ...) exits 1. A run cut
@@ -20,21 +25,15 @@ def check_option_ranges(args: argparse.Namespace, flags: tuple[str, ...]) -> Non
     """Refuse a numeric option outside its documented range
     (``lightcrew.mission.limits.OPTION_RANGES``; NaN and inf included) with one InputError
     naming the flag, its range and a fix; call it first, before anything loads or flies."""
-    from lightcrew.mission.limits import OPTION_RANGES
+    from lightcrew.mission.limits import out_of_range
 
     for flag in flags:
         value = getattr(args, flag.lstrip("-").replace("-", "_"), None)
         if value is None:
             continue
-        limit = OPTION_RANGES[flag]
-        if not limit.minimum <= value <= limit.maximum:
-            span = f"{limit.minimum:g}..{limit.maximum:g} {limit.unit}"
-            raise InputError(
-                None,
-                flag,
-                f"{value:g} is outside {span} ({limit.why})",
-                f"give {flag} within {span}, e.g. {flag} {limit.example}",
-            )
+        refused = out_of_range(flag, value)
+        if refused is not None:
+            raise InputError(None, flag, *refused)
 
 
 VIDEO_OPTIONS = ("--width", "--height", "--fps", "--max-frames")
@@ -67,8 +66,8 @@ def add_video_arguments(parser: argparse.ArgumentParser) -> None:
         "--renderer",
         choices=("classic", "filament"),
         default="classic",
-        help="video renderer: MuJoCo's classic OpenGL (default) or the physically based Filament "
-        "(Vulkan; apt-get install libvulkan1 mesa-vulkan-drivers); light scores stay classic",
+        help="renderer of the videos and the light scores: MuJoCo's classic OpenGL (default) or "
+        "the physically based Filament (Vulkan; apt-get install libvulkan1 mesa-vulkan-drivers)",
     )
 
 
@@ -183,21 +182,12 @@ def render_workers(args: argparse.Namespace) -> int:
     return value
 
 
-def run(args: argparse.Namespace) -> int:
-    from lightcrew.paths import default_mission
+def run_config(args: argparse.Namespace, out: Path) -> RunConfig:
+    """The :class:`~lightcrew.run.config.RunConfig` the options ask for (InputError if bad)."""
     from lightcrew.run.config import RunConfig
-    from lightcrew.run.out_dir import RunFolder, check_output_folder, out_of_space_error
-    from lightcrew.run.runner import run_mission
-    from lightcrew.run.signals import EXIT_CODES as SIGNAL_EXIT_CODES
-    from lightcrew.run.signals import STOP
 
-    check_option_ranges(args, (*VIDEO_OPTIONS, "--duration", "--timeout"))
-    mission = args.mission if args.mission is not None else default_mission()
-    out = args.out if args.out is not None else DEFAULT_OUT
-    overwrite = args.overwrite or args.out is None
-    check_output_folder(out, overwrite=overwrite)  # before the mission loads and flies
     try:
-        config = RunConfig(
+        return RunConfig(
             out_dir=out,
             seed=args.seed,
             video=video_config(args),
@@ -209,6 +199,7 @@ def run(args: argparse.Namespace) -> int:
             scoring=not args.no_scoring,
             guidance=not args.no_guidance,
             safety_filter=not args.no_safety_filter,
+            renderer=args.renderer,
         )
     except ValueError as error:
         raise InputError(
@@ -217,17 +208,48 @@ def run(args: argparse.Namespace) -> int:
             str(error),
             "use a seed >= 0 and positive durations",
         ) from None
-    expected = estimate_output_bytes(config)
-    with RunFolder(out, overwrite=overwrite, expected_bytes=expected) as folder, STOP.installed():
+
+
+def _fly(args: argparse.Namespace, mission: Path, folder: RunFolder) -> RunResult:
+    """Load ``mission``, check that ``folder``'s file system has room for the outputs it will
+    write (``lightcrew.run.output_size``), fly it into the staging folder; the run's result."""
+    from lightcrew.mission.overrides import load_mission_with_faults
+    from lightcrew.run.output_size import estimate_outputs
+    from lightcrew.run.runner import MissionRun
+
+    config = run_config(args, folder.staging)
+    loaded, scene, model = load_mission_with_faults(mission, args.fault)
+    expected = estimate_outputs(config, loaded)
+    folder.require_space(expected.total_bytes, expected.describe())
+    return MissionRun(loaded, scene, model, config).run()
+
+
+def run(args: argparse.Namespace) -> int:
+    from lightcrew.paths import default_mission
+    from lightcrew.run.out_dir import RunFolder, check_output_folder, out_of_space_error
+    from lightcrew.run.rescue import OutputsNotWrittenError, is_storage_error
+    from lightcrew.run.signals import EXIT_CODES as SIGNAL_EXIT_CODES
+    from lightcrew.run.signals import STOP
+
+    check_option_ranges(args, (*VIDEO_OPTIONS, "--duration", "--timeout"))
+    mission = args.mission if args.mission is not None else default_mission()
+    out = args.out if args.out is not None else DEFAULT_OUT
+    overwrite = args.overwrite or args.out is None
+    # The folder is checked and locked before anything heavy is imported, loaded or flown: a
+    # bad --out or a second run into it fails within a second or two.
+    check_output_folder(out, overwrite=overwrite)
+    with RunFolder(out, overwrite=overwrite) as folder, STOP.installed():
         try:
-            result = run_mission(mission, replace(config, out_dir=folder.staging), args.fault)
+            result = _fly(args, mission, folder)
         except KeyboardInterrupt:  # a second stop signal before the flight began: nothing flown
             if STOP.signal is None:
                 raise
             print(f"lightcrew run: stopped by {STOP.describe()} before flying", file=sys.stderr)
             return SIGNAL_EXIT_CODES[STOP.signal]
+        except OutputsNotWrittenError as error:  # the essentials saved where they could be
+            raise error.for_folder(out) from None
         except OSError as error:
-            if error.errno not in (errno.ENOSPC, errno.EACCES, errno.EROFS, errno.EDQUOT):
+            if not is_storage_error(error):
                 raise
             raise out_of_space_error(
                 out, error, "What was written is kept there, marked partial where it could be."
@@ -258,13 +280,3 @@ def output_path(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError("empty path: give a folder, e.g. --out runs/NAME")
     return Path(text)
-
-
-def estimate_output_bytes(config) -> int:
-    """A rough upper estimate of a run's outputs, bytes (for the free-space check): tables
-    and plots a few MB, each video frame ~30 kB."""
-    size = 20_000_000
-    if config.video is not None:
-        frames = config.video.max_frames or 600 * config.video.fps  # a 10-minute mission
-        size += int(frames * 2 * 30_000 * (config.video.width * config.video.height) / 307_200)
-    return size

@@ -29,6 +29,7 @@ from lightcrew.controllers.formation import (
     role_illuminance_lux,
     role_light_distance_m,
 )
+from lightcrew.controllers.light_dome import scheduled_index
 from lightcrew.controllers.mpc_setup import view_clearance
 from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.controllers.params import MPCParams
@@ -39,6 +40,7 @@ from lightcrew.controllers.start_poses import (
 )
 from lightcrew.controllers.view_pyramid import half_angles_rad
 from lightcrew.errors import MissionError
+from lightcrew.mission.light_schedule import scheduled_dose_lux_h
 from lightcrew.mission.schema import TableReader, suggestion
 from lightcrew.mission.types import DEFAULT_SETTLE_S, ExpertPath, Formation, Segment
 from lightcrew.photometry import illuminance_lux
@@ -96,7 +98,7 @@ def _check_against_scene(
     warnings += _check_speeds(path, mpc)
     warnings += _check_lights(path, formation, scene, obstacle_map, mpc)
     warnings += _check_settle(path, formation, scene, mpc)
-    _check_dose(root, path, formation, hold_s)
+    _check_dose(root, path, formation, hold_s, scene)
     return warnings
 
 
@@ -174,18 +176,25 @@ def _check_waypoint_clearance(
     return warnings
 
 
+def leg_obstacle(a_m: np.ndarray, b_m: np.ndarray, obstacle_map: ObstacleMap) -> str | None:
+    """The body the straight leg from ``a_m`` to ``b_m`` (3,) m cuts through (sampled every
+    :data:`LEG_SAMPLE_SPACING_M` between its ends, which may be free), or None."""
+    count = max(int(np.linalg.norm(b_m - a_m) / LEG_SAMPLE_SPACING_M), 1)
+    samples = a_m + np.linspace(0.0, 1.0, count + 1)[1:-1, None] * (b_m - a_m)
+    if len(samples) == 0:
+        return None
+    clearance = obstacle_map.signed_distance(samples)
+    if clearance.min() >= 0:
+        return None
+    return _nearest_obstacle(obstacle_map, samples[int(np.argmin(clearance))])[0]
+
+
 def _check_legs(path: ExpertPath, obstacle_map: ObstacleMap) -> list[str]:
     """Legs between waypoints that cut through an obstacle (their ends may be free)."""
     warnings = []
     for i in range(len(path.times_s) - 1):
-        a, b = path.positions_m[i], path.positions_m[i + 1]
-        count = max(int(np.linalg.norm(b - a) / LEG_SAMPLE_SPACING_M), 1)
-        samples = a + np.linspace(0.0, 1.0, count + 1)[1:-1, None] * (b - a)
-        if len(samples) == 0:
-            continue
-        clearance = obstacle_map.signed_distance(samples)
-        if clearance.min() < 0:
-            body, _ = _nearest_obstacle(obstacle_map, samples[int(np.argmin(clearance))])
+        body = leg_obstacle(path.positions_m[i], path.positions_m[i + 1], obstacle_map)
+        if body is not None:
             warnings.append(f"the leg path[{i}] -> path[{i + 1}] passes through {body}")
     return warnings
 
@@ -358,16 +367,20 @@ def _check_lights(
 ) -> list[str]:
     """Planned light distances and positions where the camera films each segment's OoI.
 
-    Checked at the camera positions the segment flies to (its inner waypoints and its end) that
-    see the OoI from its front (on the side the surface normal points to); a segment with no
-    such position films the back of its OoI.
+    Checked where the lighting gate judges the shot: at the camera positions of the segment's
+    filming window (its opening, the waypoints inside it and the segment's end; transit
+    waypoints before the window opens are the crew's way there, not the shot) that see the OoI
+    from its front (on the side the surface normal points to); a segment with no such position
+    films the back of its OoI.
     """
     warnings = []
     for i, segment in enumerate(path.segments):
+        if segment.technique == "rti":
+            continue  # its light flies the dome (lightcrew.mission.light_schedule checks it)
         ooi = scene.ooi(segment.ooi)
-        # The camera positions this segment flies to: its inner waypoints and its end.
-        inner = path.times_s[(path.times_s > segment.t_start_s) & (path.times_s < segment.t_end_s)]
-        camera_times = np.append(inner, segment.t_end_s)
+        opens = _window_opens_s(segment)
+        inner = path.times_s[(path.times_s > opens) & (path.times_s < segment.t_end_s)]
+        camera_times = np.concatenate([[opens], inner, [segment.t_end_s]])
         cameras = path.position_at(camera_times)
         in_front = (cameras - ooi.target_m) @ ooi.normal > 0
         cameras, camera_times = cameras[in_front], camera_times[in_front]
@@ -432,6 +445,13 @@ def _check_lights(
     return warnings
 
 
+def _window_opens_s(segment: Segment) -> float:
+    """When the segment's filming window opens, s: after its settle time, at most half-way
+    (the lighting gate's rule, docs/outputs.md \"lighting_held\")."""
+    settle = DEFAULT_SETTLE_S if segment.settle_s is None else segment.settle_s
+    return segment.t_start_s + min(settle, 0.5 * segment.duration_s)
+
+
 SETTLE_SPEED_M_S = 1.2
 """Speed at which a light is taken to cross to its next place in :func:`_check_settle`, m/s
 (the guidance's route speed, controllers/guidance.py)."""
@@ -449,8 +469,7 @@ def _check_settle(
     warnings = []
     for i in range(1, len(path.segments)):
         before, segment = path.segments[i - 1], path.segments[i]
-        settle = DEFAULT_SETTLE_S if segment.settle_s is None else segment.settle_s
-        opens = segment.t_start_s + min(settle, 0.5 * segment.duration_s)
+        opens = _window_opens_s(segment)
         cameras = path.position_at(np.array([segment.t_start_s, opens]))
         old_ooi, new_ooi = scene.ooi(before.ooi), scene.ooi(segment.ooi)
         worst = None
@@ -484,15 +503,24 @@ def _check_settle(
     return warnings
 
 
-def _check_dose(root: TableReader, path: ExpertPath, formation: Formation, hold_s: float) -> None:
+def _check_dose(
+    root: TableReader, path: ExpertPath, formation: Formation, hold_s: float, scene: SceneInfo
+) -> None:
     """Planned dose per OoI (nominal illuminance x time, all lights, hold included) vs its limit."""
     dose_lux_h: dict[str, float] = defaultdict(float)
     for k, segment in enumerate(path.segments):
-        lux = sum(
-            role_illuminance_lux(role, segment.target_lux, segment.key_fill_ratio)
-            for role in formation.followers
-        )
         lit_s = segment.duration_s + (hold_s if k == len(path.segments) - 1 else 0.0)
+        roles = list(formation.followers)
+        if segment.light_places:  # the scheduled light: its places' photometry and holds
+            ooi = scene.ooi(segment.ooi)
+            index = scheduled_index(segment.technique, roles)
+            roles.pop(index)
+            dose_lux_h[segment.ooi] += scheduled_dose_lux_h(
+                segment, formation, ooi.target_m, ooi.normal, lit_s
+            )
+        lux = sum(
+            role_illuminance_lux(role, segment.target_lux, segment.key_fill_ratio) for role in roles
+        )
         dose_lux_h[segment.ooi] += lux * lit_s / 3600.0
     for i, segment in enumerate(path.segments):
         limit = segment.dose_limit_lux_h
@@ -502,7 +530,8 @@ def _check_dose(root: TableReader, path: ExpertPath, formation: Formation, hold_
                 f"segment[{i}].dose_limit_lux_h",
                 f"the planned light dose on {segment.ooi!r} is "
                 f"{dose_lux_h[segment.ooi]:.3g} lux·h, above its limit {limit:g} lux·h",
-                "lower target_lux, shorten the segments filming it, or raise the limit",
+                "lower target_lux, shorten the segments filming it (an RTI dome or rake: "
+                "fewer places or a shorter light_hold_s), or raise the limit",
             )
 
 

@@ -87,6 +87,31 @@ OPTION_RANGES: dict[str, OptionRange] = {
 }
 """Command-line option -> its range, checked as the command line is read (before flying)."""
 
+SPEC_FIELD_OPTIONS: dict[str, str] = {
+    "width": "--width",
+    "height": "--height",
+    "fps": "--fps",
+    "max_frames": "--max-frames",
+    "duration_s": "--duration",
+    "timeout_s": "--timeout",
+}
+"""Batch spec field (``[batch]`` and its ``video`` table) -> the option whose range it shares:
+one rule for the command line and the spec (docs/batch.md)."""
+
+
+def out_of_range(flag: str, value: float, name: str | None = None) -> tuple[str, str] | None:
+    """``(problem, fix)`` when ``value`` lies outside ``OPTION_RANGES[flag]`` (NaN included),
+    None inside. ``name``: the batch spec field that gave the value (the fix then says
+    ``name = example``); None: the command-line ``flag`` itself."""
+    limit = OPTION_RANGES[flag]
+    if limit.minimum <= value <= limit.maximum:
+        return None
+    span = f"{limit.minimum:g}..{limit.maximum:g} {limit.unit}"
+    problem = f"{value:g} is outside {span} ({limit.why})"
+    if name is None:
+        return problem, f"give {flag} within {span}, e.g. {flag} {limit.example}"
+    return problem, f"give {name} within {span}, e.g. {name} = {limit.example}"
+
 
 def field_range(key: str) -> FieldRange | None:
     """The documented range of a numeric field named ``key``, if it has one."""
@@ -102,7 +127,9 @@ __all__ = [
     "MAX_WAYPOINTS",
     "OPTION_RANGES",
     "PHYSICAL_RANGES",
+    "SPEC_FIELD_OPTIONS",
     "FieldRange",
     "OptionRange",
     "field_range",
+    "out_of_range",
 ]

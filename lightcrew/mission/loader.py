@@ -18,7 +18,9 @@ from typing import Any
 
 import mujoco
 
+from lightcrew.controllers.obstacle_map import ObstacleMap
 from lightcrew.mission.checks import check_against_scene
+from lightcrew.mission.light_schedule import has_schedule, place_segments
 from lightcrew.mission.limits import MAX_MISSION_DURATION_S
 from lightcrew.mission.schema import TableReader, read_toml
 from lightcrew.mission.sections import (
@@ -118,9 +120,15 @@ def load_mission_table(
     scene_path = resolve_scene(header, scene_ref)
     scene_info, model = load_scene(scene_path)
     expert_path = ExpertPath(times_s=times_s, positions_m=positions_m, segments=segments)
+    schedule_warnings: list[str] = []
+    if any(has_schedule(s) for s in segments):  # RTI domes, multi-azimuth rakes
+        expert_path, schedule_warnings = place_segments(
+            root, expert_path, formation, mpc, scene_info, ObstacleMap.from_model(model)
+        )
     warnings = check_against_scene(
         root, expert_path, formation, mpc, scene_info, model, hold_s=hold_s
     )
+    warnings += schedule_warnings
     mission = Mission(
         name=name,
         file=file,

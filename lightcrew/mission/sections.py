@@ -22,6 +22,7 @@ from lightcrew.controllers.params import MPCParams
 from lightcrew.errors import MissionError
 from lightcrew.mission.fault_schema import FAULT_KINDS as FAULT_KIND_TABLE
 from lightcrew.mission.fault_schema import check_fault_params, check_fault_uav
+from lightcrew.mission.light_schedule import SCHEDULE_KEYS, read_schedule_fields
 from lightcrew.mission.schema import TableReader, suggestion
 from lightcrew.mission.types import (
     DEFAULT_KEY_FILL_RATIO,
@@ -54,6 +55,7 @@ SEGMENT_KEYS = (
     "light_distance_min_m",
     "light_distance_max_m",
     "dose_limit_lux_h",
+    *SCHEDULE_KEYS,
 )
 FORMATION_KEYS = (
     "followers",
@@ -215,7 +217,7 @@ def read_segments(
                     "technique",
                     f"{technique!r} has no place for the follower role {role!r} "
                     "of formation.followers",
-                    "three_point uses key, fill, back; side_light uses key, side, fill: "
+                    "three_point uses key, fill, back; side_light and rti use key, side, fill: "
                     "change formation.followers or the technique",
                 ) from None
         distance_min = block.number(
@@ -246,6 +248,7 @@ def read_segments(
                     "dose_limit_lux_h", positive=True, unit="lux·h"
                 ),
                 settle_s=block.optional_number("settle_s", unit="s"),
+                **read_schedule_fields(block, technique, formation),
             )
         )
     _check_coverage(root, segments, float(times_s[0]), float(times_s[-1]))

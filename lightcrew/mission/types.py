@@ -47,7 +47,7 @@ LIMIT_FIELDS = (
 TIME_TOLERANCE_S = 1e-6
 """Segment boundaries closer than this are treated as equal, s."""
 
-DEFAULT_KEY_FILL_RATIO = {"three_point": 2.0, "side_light": 1.0}
+DEFAULT_KEY_FILL_RATIO = {"three_point": 2.0, "side_light": 1.0, "rti": 1.0}
 DEFAULT_LIGHT_DISTANCE_MIN_M = 1.5
 DEFAULT_LIGHT_DISTANCE_MAX_M = 8.0
 
@@ -69,6 +69,13 @@ class Segment:
         or None (no limit: stone, metal, mosaic).
     settle_s: time after the segment's start before its filming window opens, s (the crew flies
         to the new places first; at most half the segment counts), or None (the gate's 10 s).
+    rti_elevations_deg, rti_azimuths_deg, rti_count: an ``"rti"`` segment's dome (rings, or a
+        count), deg in the OoI's surface frame (lightcrew.mission.light_schedule).
+    light_azimuths_deg: a ``"side_light"`` segment's rake azimuths about the OoI's normal, deg
+        (0 the camera's right, 90 above); empty: one rake from the formation's place.
+    light_hold_s: hold at each scheduled place, s, or None (3 s).
+    light_places: the schedule placed and timed at load (``DomePlace``: world m, s), in flight
+        order; empty for a segment without one.
     """
 
     t_start_s: float
@@ -81,6 +88,12 @@ class Segment:
     light_distance_max_m: float
     dose_limit_lux_h: float | None = None
     settle_s: float | None = None
+    rti_elevations_deg: tuple[float, ...] = ()
+    rti_azimuths_deg: tuple[float, ...] = ()
+    rti_count: int | None = None
+    light_azimuths_deg: tuple[float, ...] = ()
+    light_hold_s: float | None = None
+    light_places: tuple[Any, ...] = ()
 
     @property
     def duration_s(self) -> float:

@@ -147,12 +147,13 @@ def _techniques(request: PlanRequest, ids: list[str], scene: SceneInfo) -> dict[
                 f"{ooi!r} is not among the objects planned ({', '.join(ids)})",
                 "name an object given with --oois (or any of the scene's with --all)",
             )
-        if technique not in TECHNIQUES:
+        planned = tuple(t for t in TECHNIQUES if t != "rti")  # a dome is written by hand
+        if technique not in planned:
             raise InputError(
                 scene.path,
                 "--technique",
                 f"unknown technique {technique!r} for {ooi!r}",
-                f"use one of: {', '.join(TECHNIQUES)}",
+                f"use one of: {', '.join(planned)} (an RTI dome: docs/missions.md)",
             )
     return {ooi: request.techniques.get(ooi, "three_point") for ooi in ids}
 

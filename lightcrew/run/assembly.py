@@ -64,6 +64,7 @@ def mission_reference(mission: Mission, scene: SceneInfo) -> MissionReference:
                 key_fill_ratio=s.key_fill_ratio,
                 light_distance_min_m=s.light_distance_min_m,
                 light_distance_max_m=s.light_distance_max_m,
+                places=s.light_places,
             )
         )
     return MissionReference(

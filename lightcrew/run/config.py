@@ -9,6 +9,7 @@ from pathlib import Path
 from lightcrew.evaluation.video import VideoConfig
 from lightcrew.mission.types import MAX_SEED
 from lightcrew.sim.abort import AbortLimits
+from lightcrew.sim.render import RENDERER_KINDS
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,8 @@ class RunConfig:
     guidance: place repair and routes above the paper's MPC (controllers/guidance.py); False
     (``--no-guidance``): the paper's references as they are. safety_filter: the 100 Hz filter
     below the MPC (controllers/safety_filter.py, docs/flight.md); False: setpoints as planned.
+    renderer: ``classic`` or ``filament``, the renderer of the light scores (``--renderer``; the
+    videos' is ``video.renderer``).
     """
 
     out_dir: Path
@@ -42,6 +45,7 @@ class RunConfig:
     limits: AbortLimits = field(default_factory=AbortLimits)
     guidance: bool = True
     safety_filter: bool = True
+    renderer: str = "classic"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out_dir", Path(self.out_dir))
@@ -55,3 +59,5 @@ class RunConfig:
             raise ValueError(f"timeout_s must be > 0, got {self.timeout_s}")
         if self.trajectory_format not in ("parquet", "csv"):
             raise ValueError("trajectory_format must be 'parquet' or 'csv'")
+        if self.renderer not in RENDERER_KINDS:
+            raise ValueError(f"renderer must be one of {', '.join(RENDERER_KINDS)}")

@@ -204,7 +204,10 @@ class FaultInjector:
         for name, fc in self.controllers.items():
             if name in self.crew.halted or name in self._resuming or name in self.await_plan:
                 continue
-            if fc.mode is not Mode.OFFBOARD:
+            if fc.mode in (Mode.LAND, Mode.DISARMED):
+                # A landing (e.g. the failure detector's): it will not come back; stop streaming.
+                self.halt(name, t_s, f"its flight controller left offboard ({fc.mode.value})")
+            elif fc.mode is not Mode.OFFBOARD:
                 self.crew.halt(name, t_s, f"its flight controller left offboard ({fc.mode.value})")
 
     # -- starts and ends ---------------------------------------------------------------------

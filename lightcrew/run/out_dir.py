@@ -30,6 +30,11 @@ from types import TracebackType
 from lightcrew.errors import InputError
 from lightcrew.run.signals import STOP
 
+STORAGE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EACCES, errno.EPERM, errno.EROFS}
+)
+"""OS errors that say the folder cannot take the outputs (space, quota, permission), not a bug."""
+
 FREE_SPACE_MARGIN = 1.5
 """Free space asked for, as a multiple of the estimated outputs (the estimate is rough)."""
 
@@ -48,9 +53,12 @@ def _first_existing(path: Path) -> Path:
     return Path("/")
 
 
-def check_output_folder(out_dir: str | Path, *, overwrite: bool, expected_bytes: int = 0) -> None:
+def check_output_folder(
+    out_dir: str | Path, *, overwrite: bool, expected_bytes: int = 0, expected_detail: str = ""
+) -> None:
     """Refuse an ``--out`` that cannot take a run, before anything is flown
-    (:class:`OutputFolderError`). ``expected_bytes``: estimated size of the outputs."""
+    (:class:`OutputFolderError`). ``expected_bytes``: estimated size of the outputs
+    (``lightcrew.run.output_size``), ``expected_detail`` its parts, named in the error."""
     if not str(out_dir).strip():
         raise OutputFolderError(out_dir, "is empty", "give a folder: --out runs/NAME")
     out_dir = Path(out_dir)
@@ -81,12 +89,22 @@ def check_output_folder(out_dir: str | Path, *, overwrite: bool, expected_bytes:
             f"cannot be written ({error.strerror or error})",
             "choose a writable folder for --out",
         ) from None
-    free = shutil.disk_usage(parent).free
+    check_free_space(out_dir, expected_bytes, expected_detail)
+
+
+def check_free_space(out_dir: Path, expected_bytes: int, expected_detail: str = "") -> None:
+    """Refuse an ``out_dir`` whose file system has less free space than ``expected_bytes``
+    (the estimated outputs, ``lightcrew.run.output_size``) times :data:`FREE_SPACE_MARGIN`,
+    naming the estimate, its parts (``expected_detail``) and the free space."""
+    free = shutil.disk_usage(_first_existing(Path(out_dir).absolute())).free
     needed = int(expected_bytes * FREE_SPACE_MARGIN)
     if needed > free:
+        detail = f": {expected_detail}" if expected_detail else ""
         raise OutputFolderError(
             out_dir,
-            f"has {free / 1e6:.0f} MB free, and this run needs about {needed / 1e6:.0f} MB",
+            f"has {free / 1e6:.0f} MB free, and this run needs about {needed / 1e6:.0f} MB "
+            f"(its outputs estimated at {expected_bytes / 1e6:.0f} MB{detail}; "
+            f"x{FREE_SPACE_MARGIN:g} margin)",
             "free some space, choose another --out, or pass --no-video (videos are most of it)",
         )
 
@@ -143,30 +161,59 @@ class RunFolder:
     """The lock and staging folder of one run into ``out_dir`` (module doc). Use as a context
     manager; :attr:`staging` is where outputs go, :meth:`commit` puts them in place."""
 
-    def __init__(self, out_dir: Path, *, overwrite: bool, expected_bytes: int = 0) -> None:
+    def __init__(
+        self, out_dir: Path, *, overwrite: bool, expected_bytes: int = 0, expected_detail: str = ""
+    ) -> None:
         self.out_dir = Path(out_dir)
         self.overwrite = overwrite
         self.expected_bytes = expected_bytes
+        self.expected_detail = expected_detail
         parent = self.out_dir.absolute().parent
         self._lock = FolderLock(self.out_dir)
         self.staging = parent / f".{self.out_dir.name}.partial-{os.getpid()}"
         self.committed = False
 
+    def _unwritable(self, error: OSError) -> Exception:
+        """The error to raise for ``error`` while the folder was being set up: a clear
+        :class:`OutputFolderError` for a storage error (full, read-only, refused), else itself."""
+        if error.errno not in STORAGE_ERRNOS:
+            return error
+        return OutputFolderError(
+            self.out_dir,
+            f"cannot be written ({error.strerror or error})",
+            "free some space, or choose a writable folder for --out",
+        )
+
     def __enter__(self) -> RunFolder:
         check_output_folder(
-            self.out_dir, overwrite=self.overwrite, expected_bytes=self.expected_bytes
+            self.out_dir,
+            overwrite=self.overwrite,
+            expected_bytes=self.expected_bytes,
+            expected_detail=self.expected_detail,
         )
-        self._lock.__enter__()
+        try:
+            self._lock.__enter__()
+        except OSError as error:  # the lock file itself refused (a disk full to the last inode)
+            raise self._unwritable(error) from None
         try:
             parent = self._lock.path.parent
             for pattern in (".partial-*", ".old-*"):  # a killed run's: we hold the lock
                 for stale in parent.glob(f".{self.out_dir.name}{pattern}"):
                     shutil.rmtree(stale, ignore_errors=True)
             self.staging.mkdir()
+        except OSError as error:
+            self._lock.__exit__()
+            raise self._unwritable(error) from None
         except BaseException:
             self._lock.__exit__()
             raise
         return self
+
+    def require_space(self, expected_bytes: int, expected_detail: str = "") -> None:
+        """Refuse to go on (:class:`OutputFolderError`) when the folder's file system cannot
+        hold the estimated outputs; for an estimate known only once the lock is held (the
+        mission loaded), still before flying."""
+        check_free_space(self.out_dir, expected_bytes, expected_detail)
 
     def commit(self) -> Path:
         """Move the staging folder into place (replacing an earlier run whole); idempotent."""
@@ -201,9 +248,11 @@ class RunFolder:
 
 
 __all__ = [
+    "STORAGE_ERRNOS",
     "FolderLock",
     "OutputFolderError",
     "RunFolder",
+    "check_free_space",
     "check_output_folder",
     "out_of_space_error",
 ]

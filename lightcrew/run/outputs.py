@@ -36,8 +36,10 @@ from lightcrew.evaluation.gate_folder import flight_from_run_folder
 from lightcrew.evaluation.gate_mission import lighting_gate_for_mission
 from lightcrew.evaluation.lighting_run import score_run_lighting
 from lightcrew.evaluation.metrics_json import write_metrics
+from lightcrew.evaluation.ooi_scores import ScoringSettings
 from lightcrew.evaluation.plots import cost_series, plot_costs, plot_trajectories
 from lightcrew.evaluation.preflight_geometry import outline
+from lightcrew.run.rescue import OutputsNotWrittenError, describe, is_storage_error, save_essentials
 from lightcrew.run.results import (
     TASK_TIMING_KEYS,
     FaultsSummary,
@@ -52,6 +54,7 @@ from lightcrew.run.results import (
     VideoSummary,
     to_json,
 )
+from lightcrew.run.signals import STOP
 
 if TYPE_CHECKING:
     from lightcrew.controllers.obstacle_map import ObstacleMap
@@ -191,7 +194,37 @@ def _deferred(run: FlownRun) -> bool:
 
 
 def finish_outputs(run: FlownRun) -> RunResult:
-    """Close the recorders, write the trajectories, plots, light scores and metrics.json."""
+    """Close the recorders, write the trajectories, plots, light scores and metrics.json.
+
+    A full disk or a refused write (:func:`~lightcrew.run.rescue.is_storage_error`) saves the
+    essentials where it can (:func:`~lightcrew.run.rescue.save_essentials`) and raises
+    :class:`~lightcrew.run.rescue.OutputsNotWrittenError` naming where they are (exit 2)."""
+    try:
+        return _write_outputs(run)
+    except OSError as error:
+        if not is_storage_error(error):
+            raise
+        cause = error
+    with STOP.shielded():  # short writes: the flight's tables must not be lost too
+        saved = save_essentials(
+            lambda folder: _write_outputs(_essentials(run, folder, cause)),
+            run.config.out_dir,
+            run.mission.name,
+        )
+    folder = None if saved is None else saved[1]
+    raise OutputsNotWrittenError(run.config.out_dir, cause, folder, folder == run.config.out_dir)
+
+
+def _essentials(run: FlownRun, folder: Path, error: OSError) -> FlownRun:
+    """``run`` cut to its trajectory tables and metrics.json, written into ``folder``."""
+    config = replace(
+        run.config, out_dir=folder, scoring=False, plots=False, video=None, rerun=False
+    )
+    reason = f"{run.exit_reason}; outputs cut to the essentials: {describe(error)}"
+    return replace(run, config=config, exit_reason=reason, video=None, rerun=None)
+
+
+def _write_outputs(run: FlownRun) -> RunResult:
     config = run.config
     writing_started = time.perf_counter()
     outputs: list[str] = []
@@ -228,7 +261,12 @@ def finish_outputs(run: FlownRun) -> RunResult:
     lit = None
     if config.scoring:
         lit = score_run_lighting(
-            run.mission, run.scene, run.lighting_states, config.out_dir, plots=config.plots
+            run.mission,
+            run.scene,
+            run.lighting_states,
+            config.out_dir,
+            plots=config.plots,
+            settings=ScoringSettings(renderer=config.renderer),
         )
         outputs += list(lit.outputs)
     physics_s = physics_step_s(run.model, run.data) * run.steps
@@ -261,6 +299,7 @@ def finish_outputs(run: FlownRun) -> RunResult:
             segments_scored=tuple(sorted(scores)),
             frames=sum(len(v) for v in run.lighting_states.values()),
             frame_rule=lit.frame_rule,
+            renderer=config.renderer,
         )
     origin_clearance_m = _origin_clearance(run)
     writing_s = time.perf_counter() - writing_started + drain_s

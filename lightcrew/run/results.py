@@ -139,13 +139,15 @@ class VideoSummary:
 
 @dataclass(frozen=True)
 class ScoringSummary:
-    """Whether the light was scored, which segments were, from how many recorded frames, and
-    the rule that picked them (``frames`` and ``frame_rule``: None when not scored)."""
+    """Whether the light was scored, which segments were, from how many recorded frames, the
+    rule that picked them and the renderer that drew them (``frames``, ``frame_rule`` and
+    ``renderer``: None when not scored)."""
 
     enabled: bool
     segments_scored: tuple[int, ...] = ()
     frames: int | None = None
     frame_rule: str | None = None
+    renderer: str | None = None
 
 
 @dataclass(frozen=True)
@@ -342,6 +344,7 @@ def _scoring(scoring: ScoringSummary) -> dict[str, Any]:
         "segments_scored": list(scoring.segments_scored),
         "frames": scoring.frames,
         "frame_rule": scoring.frame_rule,
+        "renderer": scoring.renderer,
     }
 
 

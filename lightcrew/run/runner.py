@@ -51,6 +51,7 @@ from lightcrew.mission.loader import Mission, load_mission_and_scene
 from lightcrew.run.assembly import build_mpc, crew_names, fleet_specs
 from lightcrew.run.config import RunConfig
 from lightcrew.run.faults import FaultInjector, RunEvent
+from lightcrew.run.margin_watch import MarginWatch
 from lightcrew.run.outputs import FlownRun, finish_outputs
 from lightcrew.run.progress import flight_bar, flight_postfix
 from lightcrew.run.results import TASK_TIMING_KEYS, FlightTiming, MpcSummary, RunResult
@@ -68,10 +69,15 @@ from lightcrew.sim.setpoints import GimbalSetpoint, TrajectorySetpoint
 PROGRESS_CHUNK_S = 0.5
 
 
-def require_scoring_renderer() -> None:
-    """Raise RenderBackendError before flying when light scoring cannot render offscreen."""
+def require_scoring_renderer(kind: str = "classic") -> None:
+    """Raise RenderBackendError before flying when light scoring cannot render offscreen with
+    renderer ``kind`` (Filament also needs the classic one: it draws albedo and segmentation)."""
     try:
         check_gl_backend()
+        if kind == "filament":
+            from lightcrew.sim.render_filament import check_vulkan
+
+            check_vulkan()
     except RenderBackendError as error:
         raise RenderBackendError(
             f"light scoring renders offscreen: {error}; or run without scores (--no-scoring, "
@@ -88,7 +94,7 @@ class MissionRun:
         self.config = config
         self.seed = mission.seed if config.seed is None else config.seed
         if config.scoring:
-            require_scoring_renderer()
+            require_scoring_renderer(config.renderer)
         self.timing: dict[str, float] = {}
         started = time.perf_counter()
         self.obstacle_map = ObstacleMap.from_model(scene_model)  # height limits: the MPC's own
@@ -110,6 +116,11 @@ class MissionRun:
         )
         """The 100 Hz safety filter below the MPC (docs/flight.md); None: off."""
         self.safety_log = InterventionLog()
+        margins = self.safety.params if self.safety is not None else SafetyFilterParams()
+        self.margin_watch = MarginWatch(
+            crew_names(mission).fleet, margins.min_clearance_m, margins.team_min_clearance_m
+        )
+        """``margin_undercut`` events: a flown clearance below the filter's margin."""
         self.crew = self.mpc.crew
         """Who flies in the formation now: the MPC, the faults and the runner read this one."""
         self.names = crew_names(mission)
@@ -139,6 +150,7 @@ class MissionRun:
         )
         self._offboard_started = False
         self.run_events: list[RunEvent] = []
+        self._touched_down: set[str] = set()
         """Events the runner itself records (touchdowns, emergencies); see :meth:`events`."""
         self.contacts = ContactMonitor(self.fleet)
         self.sampler = FlightSampler(
@@ -274,7 +286,7 @@ class MissionRun:
 
     def events(self) -> list[RunEvent]:
         """The run's timeline: injections, crew reactions, flight-controller events, ours."""
-        events = list(self.faults.events) + list(self.run_events)
+        events = list(self.faults.events) + list(self.run_events) + self.margin_watch.events
         events += [RunEvent(e.t_s, e.uav, e.kind, e.detail) for e in self.crew.events]
         events += [
             RunEvent(float(e["t"]), e["uav"], e["kind"], e["detail"])
@@ -297,21 +309,30 @@ class MissionRun:
                 "collision", f"{e.uav}/{e.geom} touched {e.other} at t = {e.time_s:.3f} s"
             )
 
+    def _landing(self) -> set[str]:
+        """UAVs landing (or landed) because of a fault: out of the crew, in LAND or disarmed."""
+        return {
+            name
+            for name in self.crew.halted
+            if self.sim.controller(name).mode in (Mode.LAND, Mode.DISARMED)
+        }
+
     def _touchdowns(self, events):
         """Contacts of a UAV landing (or landed) by a fault with the static scene are touchdowns,
-        recorded as events, not collisions."""
+        recorded as events, not collisions: one event per UAV, its first contact (a hard landing
+        bounces, and each bounce is a new contact)."""
         if not events or not self.crew.halted:
             return events
         kept = []
         uav_names = {u.name for u in self.fleet.uavs}
+        landing = self._landing()
         for event in events:
-            fc = self.sim.controller(event.uav)
-            landing = fc.mode in (Mode.LAND, Mode.DISARMED) and event.uav in self.crew.halted
             other_uav = event.other.split("/", 1)[0] in uav_names
-            if landing and not other_uav:
-                self.run_events.append(
-                    RunEvent(event.time_s, event.uav, "touchdown", f"{event.geom} on {event.other}")
-                )
+            if event.uav in landing and not other_uav:
+                if event.uav not in self._touched_down:
+                    self._touched_down.add(event.uav)
+                    detail = f"{event.geom} on {event.other}"
+                    self.run_events.append(RunEvent(event.time_s, event.uav, "touchdown", detail))
             else:
                 kept.append(event)
         return kept
@@ -332,6 +353,9 @@ class MissionRun:
                 ),
             )
         measured = self.sampler.measure(data, t, segment, self._setpoints)
+        self.margin_watch.update(
+            t, measured.sample.clearance_m, measured.sample.separation_m, self._landing()
+        )
         self.timing["metrics_s"] += time.perf_counter() - started
         started = time.perf_counter()
         plans = self.step_results[-1].plans if self.step_results else {}

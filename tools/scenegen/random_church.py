@@ -392,8 +392,14 @@ def _centre_line_point(church: Church, x: float, z: float) -> np.ndarray:
     return np.array([x, y, z])
 
 
-def generate_mission(church: Church, rng: np.random.Generator, scene_ref: str) -> str:
-    """A mission for ``church`` (module doc) as TOML text; ``scene_ref``: its ``scene`` field."""
+def generate_mission(
+    church: Church,
+    rng: np.random.Generator,
+    scene_ref: str,
+    cruise_m_s: float = CRUISE_SPEED_M_S,
+) -> str:
+    """A mission for ``church`` (module doc) as TOML text; ``scene_ref``: its ``scene`` field;
+    ``cruise_m_s``: the speed its transits are timed at, m/s (at most the default v_max)."""
     oois = list(church.oois)
     rng.shuffle(oois)
     chosen = oois[: int(rng.integers(3, 5))]
@@ -429,7 +435,7 @@ def generate_mission(church: Church, rng: np.random.Generator, scene_ref: str) -
         for point in [*via, view]:
             if np.linalg.norm(point - waypoints[-1][1]) < 0.3:
                 continue
-            t += max(2.0, float(np.linalg.norm(point - waypoints[-1][1])) / CRUISE_SPEED_M_S)
+            t += max(2.0, float(np.linalg.norm(point - waypoints[-1][1])) / cruise_m_s)
             waypoints.append((t, point, ""))
         if not infeasible_done and church.columns_xy:
             # One expert waypoint inside a column on purpose: the crew must fly around it.
@@ -499,10 +505,17 @@ def generate_mission(church: Church, rng: np.random.Generator, scene_ref: str) -
     return "\n".join(lines)
 
 
-def write_church(folder: Path, seed: int, index: int, narrow: bool | None = None) -> Path:
+def write_church(
+    folder: Path,
+    seed: int,
+    index: int,
+    narrow: bool | None = None,
+    cruise_m_s: float = CRUISE_SPEED_M_S,
+) -> Path:
     """Generate church ``index`` of ``seed`` into ``folder/<name>/`` (scene.xml and
     missions/tour.toml); returns the mission path. ``narrow`` None: one church in four is a
-    narrow chapel with a grille and a gate."""
+    narrow chapel with a grille and a gate. ``cruise_m_s``: the transits' speed, m/s (the
+    church is the same at every speed)."""
     rng = np.random.default_rng([seed, index])
     if narrow is None:
         narrow = bool(rng.random() < 0.25)
@@ -512,7 +525,7 @@ def write_church(folder: Path, seed: int, index: int, narrow: bool | None = None
     (out / "missions").mkdir(parents=True, exist_ok=True)
     (out / "scene.xml").write_text(church.xml)
     mission = out / "missions" / "tour.toml"
-    mission.write_text(generate_mission(church, rng, "../scene.xml"))
+    mission.write_text(generate_mission(church, rng, "../scene.xml", cruise_m_s))
     return mission
 
 
