@@ -33,19 +33,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools"))
 
 from machine_info import cpu_model, write_json  # noqa: E402
-from scenegen.narrow_passages import FIXTURES, speed_tag, write_all  # noqa: E402
+from scenegen.narrow_passages import FIXTURES, NOISE, speed_tag, write_all  # noqa: E402
 
-NOISE = {
-    "kind": "localisation_noise",
-    "t_s": 0.0,
-    "params": {
-        "position_std_m": 0.01,
-        "velocity_std_m_s": 0.02,
-        "position_drift_m_sqrt_s": 0.002,
-        "neighbour_std_m": 0.03,
-    },
-}
-"""The Monte Carlo's noise set (scenes/batches/monte_carlo.toml)."""
 PASSED_X_M = 0.5
 """A UAV that ends east of this has passed the passage (at x = 0, at most 0.75 m deep)."""
 

@@ -22,19 +22,15 @@ REPO = Path(__file__).resolve().parents[1]
 NARROW = REPO / "tests" / "data" / "narrow"
 sys.path.insert(0, str(REPO / "tools"))
 
-from scenegen.narrow_passages import FIXTURES, Fixture, write_all, write_fixture  # noqa: E402
+from scenegen.narrow_passages import (  # noqa: E402
+    FIXTURES,
+    NOISE,
+    Fixture,
+    write_all,
+    write_fixture,
+)
 
 DEFAULT_MARGINS = {"limits.r_a_m": 1.0, "limits.r_s_m": 2.0}
-NOISE = {
-    "kind": "localisation_noise",
-    "t_s": 0.0,
-    "params": {
-        "position_std_m": 0.01,
-        "velocity_std_m_s": 0.02,
-        "position_drift_m_sqrt_s": 0.002,
-        "neighbour_std_m": 0.03,
-    },
-}
 
 
 def _openings(warnings) -> list[str]:

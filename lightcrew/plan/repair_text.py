@@ -23,7 +23,7 @@ from lightcrew.errors import InputError, MissionError
 from lightcrew.mission.loader import load_mission
 from lightcrew.mission.types import Mission
 from lightcrew.plan.repair import Change, RepairedPath
-from lightcrew.plan.writer import scene_reference
+from lightcrew.plan.writer import comment_lines, scene_reference
 
 _HEADER = re.compile(r"^\s*\[")
 _ARRAY_HEADER = re.compile(r"^\s*\[\[\s*([A-Za-z0-9_]+)\s*\]\]\s*(#.*)?$")
@@ -71,14 +71,8 @@ def _set_value(lines: list[str], start: int, end: int, key: str, value: str, not
     return False
 
 
-def _comments(why: str, width: int = 96) -> list[str]:
-    words, out, line = why.split(), [], "# repaired:"
-    for word in words:
-        if len(line) + 1 + len(word) > width:
-            out.append(line)
-            line = "#  "
-        line += " " + word
-    return [*out, line]
+def _comments(why: str) -> list[str]:
+    return comment_lines(why, first="# repaired:", rest="#  ")
 
 
 def _path_block(lines, start, end, t_old, t, p_old, p, why) -> list[str]:

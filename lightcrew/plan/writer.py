@@ -22,12 +22,14 @@ def _vector(p: np.ndarray) -> str:
     return "[" + ", ".join(f"{float(v):.3f}" for v in p) + "]"
 
 
-def _comment_lines(text: str, width: int = 96) -> list[str]:
-    words, lines, line = text.split(), [], "#"
+def comment_lines(text: str, width: int = 96, first: str = "#", rest: str = "#") -> list[str]:
+    """``text`` as TOML comment lines of at most ``width`` characters (a longer word stands
+    alone), the first starting ``first``, the others ``rest``."""
+    words, lines, line = text.split(), [], first
     for word in words:
         if len(line) + 1 + len(word) > width:
             lines.append(line)
-            line = "#"
+            line = rest
         line += " " + word
     return [*lines, line]
 
@@ -36,7 +38,7 @@ def mission_toml(plan: Plan, scene_ref: str) -> str:
     """The plan's mission file text; ``scene_ref``: its ``scene`` field."""
     req, mpc, scene = plan.request, plan.mpc, plan.scene
     filmed = ", ".join(shot.segment.ooi for shot in plan.shots)
-    lines = _comment_lines(
+    lines = comment_lines(
         f"Planned by `lightcrew plan` (lightcrew/plan/) for scene {scene.name!r}: {filmed}, "
         f"order {req.order}. Each segment is the transit to its OoI's viewpoint and the dwell "
         "there; settle_s covers the transit of the slowest UAV plus "
@@ -44,7 +46,7 @@ def mission_toml(plan: Plan, scene_ref: str) -> str:
         "judges the settled dwell. Field reference: docs/missions.md."
     )
     for _ooi, why in plan.skipped:
-        lines += _comment_lines(f"Left out (--skip-unfilmable): {why}")
+        lines += comment_lines(f"Left out (--skip-unfilmable): {why}")
     lines += [
         "",
         "[mission]",
@@ -94,7 +96,7 @@ def mission_toml(plan: Plan, scene_ref: str) -> str:
                 + ", ".join(f"{t:.1f}" for t in shot.transit.follower_s)
                 + " s)"
             )
-        lines += _comment_lines(framing)
+        lines += comment_lines(framing)
         lines += [
             "[[segment]]",
             f"t_start_s = {s.t_start_s:.1f}",
@@ -106,7 +108,7 @@ def mission_toml(plan: Plan, scene_ref: str) -> str:
         ]
         lines += [
             f"target_lux = {s.target_lux:g}   # {material.name}",
-            *_comment_lines(material.source),
+            *comment_lines(material.source),
             f"key_fill_ratio = {s.key_fill_ratio:g}   # the default for {s.technique}",
             f"light_distance_min_m = {s.light_distance_min_m:g}   # the format's default",
             f"light_distance_max_m = {s.light_distance_max_m:g}   # the experts' (tour.toml)",

@@ -66,6 +66,19 @@ class Fixture:
     thickness_m: float = 0.0  # grille thickness, corridor length
 
 
+NOISE = {
+    "kind": "localisation_noise",
+    "t_s": 0.0,
+    "params": {
+        "position_std_m": 0.01,
+        "velocity_std_m_s": 0.02,
+        "position_drift_m_sqrt_s": 0.002,
+        "neighbour_std_m": 0.03,
+    },
+}
+"""The Monte Carlo's localisation noise (scenes/batches/monte_carlo.toml) as a fault table:
+what the fixtures are flown under (benchmarks/narrow_passages.py, tests)."""
+
 FIXTURES = (
     Fixture("gate_1_2", "a 0.05 m grille with a 1.2 m gate", 0.50, "gate", 1.2, 0.05),
     Fixture("gate_1_6", "a 0.10 m grille with a 1.6 m gate", 0.60, "gate", 1.6, 0.10),
